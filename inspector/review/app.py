@@ -74,6 +74,7 @@ class _Tab:
     gui: dict[str, Any] = field(default_factory=dict)
     closed: bool = False
     shown_at: float = 0.0
+    aimed_item: int | None = None  # the item the 3D camera was last pointed at
 
 
 class ReviewApp:
@@ -502,8 +503,12 @@ class ReviewApp:
         if label is None:
             return
         gt = np.asarray(label["T_cam0_tip"], dtype=np.float64).reshape(4, 4)[:3, 3]
-        tab.client.camera.look_at = gt
-        tab.client.camera.position = gt + np.array([0.25, -0.2, -0.35])
+        if tab.aimed_item != item.id:
+            # Aim at the tip once per item (the reviewer may orbit while stepping frames).
+            # viser moves look_at along with position, so position goes first.
+            tab.aimed_item = item.id
+            tab.client.camera.position = gt + np.array([0.25, -0.2, -0.35])
+            tab.client.camera.look_at = gt
         scene.add_frame("/cam0", axes_length=0.05, axes_radius=0.002)
         wxyz, pos = viser_from_T(np.eye(4))
         scene.add_camera_frustum(
@@ -526,6 +531,24 @@ class ReviewApp:
             scene.add_line_segments(
                 "/gt_trajectory", np.stack([t[:-1], t[1:]], 1), GT_STYLE.color, thickness=0.002
             )
+        scene.add_line_segments(
+            "/gt_cube",
+            render.cube_segments(np.asarray(label["T_cam0_tip"], dtype=np.float64)),
+            GT_STYLE.color,
+            thickness=0.002,
+        )
+        detail = (
+            tab.store.score_detail(item.recording_id, item.model_id, frame)
+            if item.model_id is not None and pred is not None
+            else None
+        )
+        T_pred, _source = render.pred_T_cam0_tip(
+            pred, None if detail is None else detail.q_cam0_tip_wxyz, label
+        )
+        if T_pred is not None:
+            scene.add_line_segments(
+                "/pred_cube", render.cube_segments(T_pred), render.PRED, thickness=0.002
+            )
         if pred is not None:
             scene.add_point_cloud(
                 "/pred_tip",
@@ -538,7 +561,7 @@ class ReviewApp:
                 "/error", np.stack([gt, pred])[None], ERROR_COLOR, thickness=0.003
             )
         else:
-            for name in ("/pred_tip", "/error"):
+            for name in ("/pred_tip", "/error", "/pred_cube"):
                 try:
                     scene.remove_by_name(name)
                 except Exception:  # nothing of that name drawn yet

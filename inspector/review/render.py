@@ -18,7 +18,12 @@ from numpy.typing import NDArray
 
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import R_from_q_wxyz, se3_inverse
-from inspector.views.overlays import box_strip, hand_cube_overlay
+from inspector.views.overlays import (
+    HAND_CUBE_CORNERS_TIP,
+    HAND_CUBE_EDGES,
+    box_strip,
+    hand_cube_overlay,
+)
 from inspector.views.style import ERROR_COLOR, GT_STYLE, prediction_style
 
 if TYPE_CHECKING:
@@ -73,6 +78,16 @@ def pred_T_cam0_tip(
         T[:3, :3] = np.asarray(label["T_cam0_tip"], dtype=np.float64).reshape(4, 4)[:3, :3]
         return T, "ground truth"
     return None, ""
+
+
+def cube_segments(T_cam0_tip: NDArray[np.floating]) -> NDArray[np.float32]:
+    """(12, 2, 3) float32, metres, in cam0: the hand cube's edges at pose ``T_cam0_tip`` (4, 4).
+
+    The 3D scene's counterpart of the image overlay (the same cube, ``HAND_CUBE_CORNERS_TIP``).
+    """
+    T = np.asarray(T_cam0_tip, dtype=np.float64).reshape(4, 4)
+    corners = HAND_CUBE_CORNERS_TIP @ T[:3, :3].T + T[:3, 3]
+    return corners[HAND_CUBE_EDGES].astype(np.float32)
 
 
 def draw_overlays(

@@ -2,8 +2,8 @@
 
 Each rule returns a per-frame *severity* (float64, NaN where the rule cannot be evaluated): the
 measured value divided by the rule's threshold, so severity > 1 means "fired". :func:`group` turns
-the frames where any rule fired into items (stretches of consecutive frames) with the names of the
-rules that fired, the largest 3D tip error and a priority.
+the frames where any rule fired into items (stretches of consecutive frames on which the same label
+rules fired) with the names of the rules that fired, the largest 3D tip error and a priority.
 
 Rules:
 
@@ -218,6 +218,11 @@ def group(
 ) -> list[Stretch]:
     """Group the frames where any rule fired into stretches of consecutive frames.
 
+    A stretch holds consecutive flagged frames on which the same label rules (every rule but
+    ``tip_error``) fired; where one starts or stops firing a new stretch begins, so a label
+    glitch inside a longer stretch of model disagreement is an item of its own and one verdict
+    fits every frame of an item.
+
     Args:
         frame_index: (N,) int, increasing frame indices (kept frames only).
         timestamps_ns: (N,) int64.
@@ -251,7 +256,13 @@ def group(
     out: list[Stretch] = []
     if idx.size == 0:
         return out
-    breaks = np.flatnonzero(np.diff(fi[idx]) > join_gap) + 1
+    # A new item starts at a gap, and where a label rule (any but tip_error) starts or stops
+    # firing: a glitch inside a long stretch of model disagreement becomes its own item, so one
+    # verdict fits all its frames.
+    label_rules = [k for k, name in enumerate(names) if name != "tip_error"]
+    signature = fired[label_rules][:, idx].T if names else np.zeros((idx.size, 0), bool)
+    changed = (signature[1:] != signature[:-1]).any(axis=1)
+    breaks = np.flatnonzero((np.diff(fi[idx]) > join_gap) | changed) + 1
     for run in np.split(idx, breaks):
         for start in range(0, len(run), max_stretch if max_stretch > 0 else len(run)):
             chunk = run[start : start + max_stretch] if max_stretch > 0 else run

@@ -15,8 +15,10 @@ from pathlib import Path
 import pytest
 
 from inspector.errors import ReviewError
+from inspector.review import render
 from inspector.review.app import ReviewApp, wait_port
 from inspector.review.store import ReviewStore
+from inspector.views.style import GT_STYLE
 
 from .recordings import write_audit, write_labelled
 from .ui import CHROMIUM_ARGS, FAULTS, build_db, click_and_ack, current_item, text_input
@@ -57,6 +59,24 @@ def app(db: Path):
     a.stop()
 
 
+def _scene_pixels(page, rgb: tuple[int, int, int], tries: int = 20) -> int:
+    """Pixels of colour ``rgb`` (within 40 per channel) in the 3D canvas left of the panel."""
+    import cv2
+    import numpy as np
+
+    count = 0
+    for _ in range(tries):  # the scene arrives over the websocket a moment after the panel
+        png = np.frombuffer(
+            page.screenshot(clip={"x": 0, "y": 150, "width": 900, "height": 800}), np.uint8
+        )
+        img = cv2.cvtColor(cv2.imdecode(png, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB).astype(int)
+        count = int((np.abs(img - np.array(rgb)).max(axis=2) < 40).sum())
+        if count > 50:
+            break
+        time.sleep(0.5)
+    return count
+
+
 def new_page(browser, url: str):
     page = browser.new_page(viewport={"width": 1400, "height": 1000})
     page.goto(url)
@@ -91,6 +111,9 @@ def test_review_flow_decisions_are_stored(app: ReviewApp, db: Path, browser) -> 
     # the legend names both overlays and says the predicted cube borrows the GT orientation
     page.get_by_text("ground-truth orientation").wait_for(timeout=10000)
     page.get_by_text(re.compile(r"prediction \(blob-detector\)")).wait_for(timeout=10000)
+    # the 3D view is aimed at the item: the GT (green) and predicted (orange) cubes are drawn
+    assert _scene_pixels(page, GT_STYLE.color) > 50
+    assert _scene_pixels(page, render.PRED) > 50
     # a double click judges one item, not that one and the next
     time.sleep(0.35)
     page.get_by_role("button", name="Invalid", exact=True).dblclick()

@@ -54,6 +54,17 @@ def test_grouping_stretches_gaps_and_split() -> None:
     assert [(s.frame_start, s.frame_end) for s in joined] == [(0, 5), (9, 12)]
 
 
+def test_a_glitch_inside_a_stretch_of_model_error_is_its_own_item() -> None:
+    fi = np.arange(20)
+    tip = np.full(20, 2.0)  # the model is off by > 3 cm on every frame
+    jump = np.zeros(20)
+    jump[8:13] = 5.0  # a label glitch over frames 8-12
+    out = group(fi, fi * FRAME_NS, {"tip_error": tip, "label_jump": jump})
+    assert [(s.frame_start, s.frame_end) for s in out] == [(0, 7), (8, 12), (13, 19)]
+    assert out[1].rules == ("label_jump", "stretch", "tip_error")
+    assert out[0].rules == out[2].rules == ("stretch", "tip_error")
+
+
 def test_priority_and_primary_rule() -> None:
     fi = np.arange(3)
     out = group(fi, fi, {"tip_error": np.array([1.5, 0, 0]), "label_jump": np.array([3.0, 0, 2.0])})

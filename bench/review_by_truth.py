@@ -1,0 +1,90 @@
+"""Plays the reviewer of ``inspector review`` from the simulator's truth (paper §3.2, rule 3).
+
+The paper cleans its dataset by running a trained model over it, queueing the frames whose 3D
+error exceeds 3 cm and having a person remove the invalid labels. On simulated captures the
+person can be replaced by the truth the labeller never reads: this script takes every open item
+of a review database that ``inspector score`` filled, looks at the frames it spans, and records
+a verdict through the same store API the browser app uses (reviewer ``--reviewer``, committed
+one decision at a time):
+
+- **invalid** when at least ``--min-share`` of the item's kept frames have a label more than
+  ``--fault-mm`` from the true tip (a reviewer sees the drawn cube off the hand);
+- **valid** otherwise.
+
+Then ``inspector export --db DB -o cleaned/`` writes the cleaned manifest that ``inspector
+train`` and ``inspector eval --manifest`` take. The script prints what the decisions did against
+the truth: faulty frames removed / left, good frames removed.
+
+Usage: ``.venv/bin/python bench/review_by_truth.py --db review.sqlite [--fault-mm 30]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from inspector.recording import SequenceReader  # noqa: E402
+from inspector.review.store import ReviewStore  # noqa: E402
+
+
+def label_errors_mm(path: Path) -> dict[int, float]:
+    """Per kept frame: |label tip - true tip| in mm (the recording must carry /truth/frame)."""
+    with SequenceReader(path) as r:
+        truth = {int(t["frame_index"]): t for _ts, t in r.json_messages("/truth/frame")}
+        labels = [lab for _ts, lab in r.json_messages("/labels")]
+    if not truth:
+        raise SystemExit(f"{path}: no /truth/frame (not a simulated capture)")
+    err = {}
+    for lab in labels:
+        if not lab["kept"]:
+            continue
+        i = int(lab["frame_index"])
+        a = np.reshape(lab["T_cam0_tip"], (4, 4))[:3, 3]
+        b = np.reshape(truth[i]["T_cam0_tip"], (4, 4))[:3, 3]
+        err[i] = float(np.linalg.norm(a - b) * 1000)
+    return err
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--db", type=Path, required=True)
+    ap.add_argument("--fault-mm", type=float, default=30.0)
+    ap.add_argument("--min-share", type=float, default=0.5)
+    ap.add_argument("--reviewer", default="sim-truth")
+    args = ap.parse_args()
+    n_valid = n_invalid = 0
+    removed_faulty = removed_good = faulty_total = kept_total = 0
+    with ReviewStore(args.db) as store:
+        errors: dict[int, dict[int, float]] = {}
+        for rec in store.recordings():
+            errors[rec.id] = label_errors_mm(store.check_recording(rec))
+            e = errors[rec.id]
+            kept_total += len(e)
+            faulty_total += sum(v > args.fault_mm for v in e.values())
+        for item in store.items(status="open"):
+            e = errors[item.recording_id]
+            span = [e[f] for f in range(item.frame_start, item.frame_end + 1) if f in e]
+            faulty = sum(v > args.fault_mm for v in span)
+            bad = bool(span) and faulty / len(span) >= args.min_share
+            store.decide(item.id, args.reviewer, "invalid" if bad else "valid")
+            if bad:
+                n_invalid += 1
+                removed_faulty += faulty
+                removed_good += len(span) - faulty
+            else:
+                n_valid += 1
+    print(
+        f"{args.db}: {n_invalid} items invalid, {n_valid} valid; of {kept_total} kept frames "
+        f"{faulty_total} are faulty (> {args.fault_mm:.0f} mm): {removed_faulty} removed, "
+        f"{faulty_total - removed_faulty} left; {removed_good} good frames removed"
+    )
+
+
+if __name__ == "__main__":
+    main()
