@@ -1,7 +1,7 @@
 """Benchmark of the review queue: scoring throughput and next-item fetch time.
 
-(a) Scoring throughput: ``score_recording`` (decode the PNG pairs from the MCAP file on a
-    background thread, resize, model inference, per-batch commits of the scores, rules, queue
+(a) Scoring throughput: ``score_recording`` (decode the PNG pairs from the MCAP file and resize
+    them on a background thread, model inference, per-batch commits of the scores, rules, queue
     update) over an N-frame labelled recording, in frames/s, divided by the bare inference
     (``CheckpointPredictor.infer`` on the same frames, already decoded and resized) in this run.
     Target >= 0.7.
@@ -100,7 +100,15 @@ def checkpoint(tmp: Path, given: Path | None) -> tuple[Path, str]:
 
 
 def bench_scoring(tmp: Path, frames: int, batch: int, ckpt: Path, repeat: int) -> dict:
-    """Best of ``repeat`` interleaved runs of each (the machine is shared: best-of is stabler)."""
+    """Best of ``repeat`` interleaved runs of each (the machine is shared: best-of is stabler).
+
+    Bare inference runs at every torch thread count from 1 to the cores; its best is the
+    baseline. Scoring runs at the same thread counts (its decode thread comes on top), and each
+    is divided by that one baseline, so a thread count that leaves a core to decoding is not
+    flattered by a slower baseline.
+    """
+    import torch
+
     rec = tmp / "bench.mcap"
     write_recording(rec, frames)
     pred = CheckpointPredictor(ckpt)
@@ -108,20 +116,31 @@ def bench_scoring(tmp: Path, frames: int, batch: int, ckpt: Path, repeat: int) -
     pred.bind(src.rig)
     images = src.images(list(range(frames)))
     xs = [pred.preprocess(images[i : i + batch]) for i in range(0, frames, batch)]
-    pred.infer(xs[0])  # warm-up
-    bare, scoring = [], []
+    counts = sorted({1, torch.get_num_threads()})
+    bare: dict[int, list[float]] = {n: [] for n in counts}
+    scoring: dict[int, list[float]] = {n: [] for n in counts}
     for r in range(repeat):
-        t = time.perf_counter()
-        for x in xs:
-            pred.infer(x)
-        bare.append(frames / (time.perf_counter() - t))
-        with ReviewStore(tmp / f"score{r}.sqlite", create=True) as store:
+        for n in counts:
+            torch.set_num_threads(n)
+            pred.infer(xs[0])  # warm-up at this thread count
             t = time.perf_counter()
-            s = score_recording(store, src, pred, batch_size=batch)
-            scoring.append(frames / (time.perf_counter() - t))
-        assert s.predicted == frames
+            for x in xs:
+                pred.infer(x)
+            bare[n].append(frames / (time.perf_counter() - t))
+            with ReviewStore(tmp / f"score{r}-{n}.sqlite", create=True) as store:
+                t = time.perf_counter()
+                s = score_recording(store, src, pred, batch_size=batch)
+                scoring[n].append(frames / (time.perf_counter() - t))
+            assert s.predicted == frames
+    torch.set_num_threads(counts[-1])
     src.close()
-    return {"bare_fps": max(bare), "scoring_fps": max(scoring), "ratio": max(scoring) / max(bare)}
+    best_bare = max(max(v) for v in bare.values())
+    return {
+        "bare_fps": {n: max(v) for n, v in bare.items()},
+        "scoring_fps": {n: max(v) for n, v in scoring.items()},
+        "best_bare_fps": best_bare,
+        "ratio": {n: max(v) / best_bare for n, v in scoring.items()},
+    }
 
 
 def fill(store: ReviewStore, n: int) -> None:
@@ -195,10 +214,13 @@ def main() -> None:
             f"python {platform.python_version()}; model: {kind}"
         )
         s = bench_scoring(tmp, args.frames, args.batch_size, ckpt, args.repeat)
-        print(
-            f"(a) scoring {s['scoring_fps']:.1f} frames/s, bare inference "
-            f"{s['bare_fps']:.1f} frames/s: ratio {s['ratio']:.2f} (target >= 0.7)"
-        )
+        bare = ", ".join(f"{n} thread(s) {v:.1f}" for n, v in s["bare_fps"].items())
+        print(f"(a) bare inference frames/s: {bare}; best {s['best_bare_fps']:.1f}")
+        for n, v in s["scoring_fps"].items():
+            print(
+                f"    scoring, torch {n} thread(s) + decode thread: {v:.1f} frames/s: ratio to "
+                f"the best bare {s['ratio'][n]:.2f} (target >= 0.7)"
+            )
         f = bench_fetch(tmp)
         print(
             f"(b) claim_next  100: {f['claim_100_us']:.0f} us, 100,000: "

@@ -1,7 +1,8 @@
 """Score labelled recordings with a model and fill the review queue.
 
-Streaming and resumable: the kept frames of one recording are decoded in batches on a background
-thread while the model predicts the previous batch; each batch's predictions are committed to the
+Streaming and resumable: the kept frames of one recording are decoded (and, for a predictor with
+``preprocess`` / ``infer``, resized into network inputs) in batches on a background thread while
+the model predicts the previous batch; each batch's predictions are committed to the
 review database (``frame_scores``) before the next one starts, so an interrupted run resumes at
 the first frame that model has not scored. When every frame is scored the rules
 (:mod:`inspector.review.rules`) run on the whole recording and :meth:`ReviewStore.sync_items`
@@ -45,7 +46,10 @@ class TipPredictor(Protocol):
     def __call__(self, images: NDArray[np.uint8]) -> NDArray[np.float64] | PredictionBatch:
         """images: (B, 2, H, W) uint8 (cam0, cam1). Returns (B, 3) float64 metres in cam0, NaN
         rows where the model found no controller, or a :class:`PredictionBatch` that also holds
-        the predicted box, score and orientation (stored so the review page can draw them)."""
+        the predicted box, score and orientation (stored so the review page can draw them).
+
+        A predictor may also offer ``preprocess(images) -> inputs`` and ``infer(inputs)`` with
+        ``infer(preprocess(x)) == self(x)``; scoring then preprocesses on its decode thread."""
         ...
 
 
@@ -208,9 +212,16 @@ class ScoreSummary:
 
 
 def _prefetch(
-    source: ScoringSource, batches: list[list[int]], depth: int = 2
-) -> Iterator[tuple[list[int], NDArray[np.uint8]]]:
-    """Decode batches on a thread, ``depth`` ahead of the consumer (decoding releases the GIL)."""
+    source: ScoringSource,
+    batches: list[list[int]],
+    depth: int = 2,
+    prepare: Callable[[NDArray[np.uint8]], Any] | None = None,
+) -> Iterator[tuple[list[int], Any]]:
+    """Decode batches on a thread, ``depth`` ahead of the consumer (decoding releases the GIL).
+
+    ``prepare`` (the predictor's ``preprocess``: resize, scale) runs on the same thread, so the
+    consumer only runs the network.
+    """
     q: queue.Queue = queue.Queue(maxsize=depth)
     stop = threading.Event()
 
@@ -219,7 +230,8 @@ def _prefetch(
             for b in batches:
                 if stop.is_set():
                     return
-                q.put((b, source.images(b)))
+                images = source.images(b)
+                q.put((b, prepare(images) if prepare is not None else images))
         except BaseException as exc:  # handed to the consumer, re-raised there
             q.put(exc)
             return
@@ -272,8 +284,12 @@ def score_recording(
     pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
     todo = [int(f) for f in arrays.frame_index if int(f) not in done]
     batches = [todo[i : i + batch_size] for i in range(0, len(todo), batch_size)]
-    for frames, images in _prefetch(source, batches):
-        out = predictor(images)
+    # A predictor that splits preprocessing from inference gets it done on the decode thread.
+    prepare = getattr(predictor, "preprocess", None)
+    infer = getattr(predictor, "infer", None)
+    split = callable(prepare) and callable(infer)
+    for frames, inputs in _prefetch(source, batches, prepare=prepare if split else None):
+        out = infer(inputs) if split else predictor(inputs)
         if not isinstance(out, PredictionBatch):
             out = np.asarray(out, dtype=np.float64).reshape(-1, 3)
             if len(out) != len(frames):

@@ -200,3 +200,30 @@ def test_malformed_prediction_batch_is_named(tmp_path: Path) -> None:
         with pytest.raises(RecordingError, match=r"box \(4, 2, 4\)"):
             score_recording(store, src, Bad(src.labels(), {}))
         assert store.scored_frames(store.recordings()[0].id, 1) == set()  # nothing half-written
+
+
+class SplitModel(OffsetModel):
+    """An OffsetModel that splits preprocessing (recording its thread) from inference."""
+
+    def __init__(self, *a, **k) -> None:
+        super().__init__(*a, **k)
+        self.prep_threads: set[str] = set()
+
+    def preprocess(self, images):
+        import threading
+
+        self.prep_threads.add(threading.current_thread().name)
+        return images.astype(np.float32)
+
+    def infer(self, x):
+        return OffsetModel.__call__(self, x.astype(np.uint8))
+
+
+def test_preprocessing_runs_on_the_decode_thread(tmp_path: Path) -> None:
+    src = ArraySource(tmp_path / "a.mcap", 40)
+    model = SplitModel(src.labels(), {5: 0.08})
+    with ReviewStore(tmp_path / "r.sqlite", create=True) as store:
+        s = score_recording(store, src, model, batch_size=8)
+        assert s.predicted == 40 and model.calls == 5
+        assert model.prep_threads == {"score-decode"}
+        assert [(i.frame_start, i.frame_end) for i in store.items(status="open")] == [(5, 5)]
