@@ -3,53 +3,18 @@
 from __future__ import annotations
 
 import re
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
 from inspector.cli import main
 from inspector.views.net import free_port
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 
-
-def _start_serve(seq: Path, audit: Path, port: int) -> tuple[subprocess.Popen[str], str]:
-    cmd = [sys.executable, "-m", "inspector.cli", "serve", str(seq)]
-    cmd += ["--audit", str(audit), "--port", str(port)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    deadline = time.monotonic() + 60
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        if line.startswith("viser: "):
-            return proc, re.search(r"http://\S+", line).group(0)  # type: ignore[union-attr]
-        if time.monotonic() > deadline:
-            break
-    proc.kill()
-    raise AssertionError("inspector serve --audit did not print its URL")
-
-
-def _image_of(page, label: str) -> np.ndarray:  # noqa: ANN001
-    png = page.get_by_text(label, exact=True).locator("xpath=..").locator("img").screenshot()
-    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
-
-
-def _wait_changed(page, label: str, before: np.ndarray, min_diff: float) -> np.ndarray:  # noqa: ANN001
+def _wait_changed(page, image_of, label: str, before: np.ndarray, min_diff: float) -> np.ndarray:  # noqa: ANN001
     for _ in range(75):
-        after = _image_of(page, label)
+        after = image_of(page, label)
         if after.shape == before.shape and np.abs(after.astype(int) - before).mean() > min_diff:
             return after
         page.wait_for_timeout(200)
@@ -57,50 +22,40 @@ def _wait_changed(page, label: str, before: np.ndarray, min_diff: float) -> np.n
 
 
 @pytest.mark.browser
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed")
-def test_serve_audit_panel_and_heatmap(audit_fixture, audit_file) -> None:  # noqa: ANN001
-    from playwright.sync_api import sync_playwright
-
-    proc, url = _start_serve(audit_fixture.seq, audit_file, free_port())
+def test_serve_audit_panel_and_heatmap(
+    audit_fixture, audit_file, browser, inspector_server, image_of
+) -> None:  # noqa: ANN001
+    server = inspector_server(
+        ["serve", str(audit_fixture.seq), "--audit", str(audit_file), "--port", str(free_port())]
+    )
     try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-            page = browser.new_page(viewport={"width": 1400, "height": 1400})
-            page.goto(url)
-            page.get_by_text(re.compile(r"frame 0 / 3")).first.wait_for(timeout=30_000)
-            # The panel: its folder, its controls, its plot of the marker share.
-            page.get_by_text("Integrated gradients", exact=True).first.wait_for(timeout=10_000)
-            assert page.get_by_text("frame 0: not audited").count() == 1
-            assert page.get_by_text(re.compile(r"3 frames audited")).count() == 1
-            assert page.get_by_text("marker share (pooled over cameras)").count() >= 1
-            # Frame 1 is audited: its shares replace the "not audited" text.
-            slider = page.locator("[role=slider]").first
-            slider.focus()
-            slider.press("ArrowRight")
-            page.get_by_text(re.compile(r"frame 1 / 3")).first.wait_for(timeout=20_000)
-            page.get_by_text(re.compile(r"frame 1 · anchor \d+")).first.wait_for(timeout=20_000)
-            page.wait_for_timeout(500)  # the image may arrive just after the text
-            with_heat = _image_of(page, "cam0 (fisheye)").astype(int)
-            # Heatmap off: the same frame's image without the blended colours.
-            page.get_by_label("heatmap").first.click()
-            without = _wait_changed(page, "cam0 (fisheye)", with_heat, 0.5).astype(int)
-            diff = np.abs(with_heat - without).max(axis=2)
-            assert (diff > 40).mean() > 0.001, "the heatmap barely changed the image"
-            # The heatmap is a diverging colour map over a mono image: it adds chroma.
-            chroma = lambda im: im.max(axis=2) - im.min(axis=2)  # noqa: E731
-            assert chroma(with_heat).mean() > chroma(without).mean() + 0.5
-            browser.close()
+        page = browser.new_page(viewport={"width": 1400, "height": 1400})
+        page.goto(server.url)
+        page.get_by_text(re.compile(r"frame 0 / 3")).first.wait_for(timeout=30_000)
+        # The panel: its folder, its controls, its plot of the marker share.
+        page.get_by_text("Integrated gradients", exact=True).first.wait_for(timeout=10_000)
+        assert page.get_by_text("frame 0: not audited").count() == 1
+        assert page.get_by_text(re.compile(r"3 frames audited")).count() == 1
+        assert page.get_by_text("marker share (pooled over cameras)").count() >= 1
+        # Frame 1 is audited: its shares replace the "not audited" text.
+        slider = page.locator("[role=slider]").first
+        slider.focus()
+        slider.press("ArrowRight")
+        page.get_by_text(re.compile(r"frame 1 / 3")).first.wait_for(timeout=20_000)
+        page.get_by_text(re.compile(r"frame 1 · anchor \d+")).first.wait_for(timeout=20_000)
+        page.wait_for_timeout(500)  # the image may arrive just after the text
+        with_heat = image_of(page, "cam0 (fisheye)").astype(int)
+        # Heatmap off: the same frame's image without the blended colours.
+        page.get_by_label("heatmap").first.click()
+        without = _wait_changed(page, image_of, "cam0 (fisheye)", with_heat, 0.5).astype(int)
+        diff = np.abs(with_heat - without).max(axis=2)
+        assert (diff > 40).mean() > 0.001, "the heatmap barely changed the image"
+        # The heatmap is a diverging colour map over a mono image: it adds chroma.
+        chroma = lambda im: im.max(axis=2) - im.min(axis=2)  # noqa: E731
+        assert chroma(with_heat).mean() > chroma(without).mean() + 0.5
+        page.close()
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            code = proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()  # never leave a server behind, even when it ignores Ctrl-C
-            proc.wait()
-            raise
-        assert proc.stdout is not None
-        proc.stdout.close()
-        assert code == 0
+        assert server.stop() == 0
 
 
 def test_serve_refuses_an_audit_of_another_sequence(

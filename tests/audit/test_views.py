@@ -93,10 +93,9 @@ def test_viser_panel(audit_file):
 
 
 @pytest.mark.browser
-def test_viser_panel_in_chromium(audit_file):
+def test_viser_panel_in_chromium(audit_file, browser):  # noqa: ANN001
     """The panel renders in a real headless Chromium: folder, target choice, flagged frames."""
     import viser
-    from playwright.sync_api import sync_playwright
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
@@ -105,28 +104,16 @@ def test_viser_panel_in_chromium(audit_file):
             panel = AuditViserPanel(server, data, threshold=-1.0)
             panel.set_frame(2)
             url = f"http://127.0.0.1:{server.get_port()}/"
-            with sync_playwright() as p:
-                browser = p.chromium.launch(
-                    executable_path="/usr/bin/chromium",
-                    args=[
-                        "--no-sandbox",
-                        "--disable-gpu",
-                        "--disable-background-networking",
-                        "--disable-component-update",
-                        "--disable-sync",
-                        "--no-first-run",
-                    ],
+            page = browser.new_page()
+            try:
+                page.goto(url)
+                page.get_by_text("Integrated gradients").first.wait_for(timeout=30_000)
+                page.get_by_text("marker share (pooled over cameras)").first.wait_for(
+                    timeout=30_000
                 )
-                try:
-                    page = browser.new_page()
-                    page.goto(url)
-                    page.get_by_text("Integrated gradients").first.wait_for(timeout=30_000)
-                    page.get_by_text("marker share (pooled over cameras)").first.wait_for(
-                        timeout=30_000
-                    )
-                    page.get_by_text("frame 2", exact=False).first.wait_for(timeout=30_000)
-                    assert page.get_by_text("t_z1").count() >= 1
-                finally:
-                    browser.close()
+                page.get_by_text("frame 2", exact=False).first.wait_for(timeout=30_000)
+                assert page.get_by_text("t_z1").count() >= 1
+            finally:
+                page.close()
     finally:
         server.stop()

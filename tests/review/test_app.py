@@ -21,13 +21,9 @@ from inspector.review.store import ReviewStore
 from inspector.views.style import GT_STYLE
 
 from .recordings import write_audit, write_labelled
-from .ui import CHROMIUM_ARGS, FAULTS, build_db, click_and_ack, current_item, text_input
+from .ui import FAULTS, build_db, click_and_ack, current_item, text_input
 
 pytestmark = pytest.mark.browser
-
-playwright_api = pytest.importorskip("playwright.sync_api")
-if not Path("/usr/bin/chromium").exists():  # pragma: no cover
-    pytest.skip("Debian's chromium is not installed", allow_module_level=True)
 
 
 @pytest.fixture(scope="module")
@@ -35,14 +31,6 @@ def template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     p = tmp_path_factory.mktemp("rec") / "seq.mcap"
     write_labelled(p, 30, label_offsets_m=FAULTS)
     return p
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture

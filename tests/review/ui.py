@@ -13,14 +13,6 @@ from inspector.review.store import ReviewStore
 
 from .recordings import BlobModel
 
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 #: frame -> planted label offset (m): three faulty stretches of different size
 FAULTS = {4: 0.05, 5: 0.05, 12: 0.08, 20: 0.12, 21: 0.12, 22: 0.12}
 SAVED = re.compile(r"Saved decision #(\d+): item (\d+)")

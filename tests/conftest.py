@@ -1,0 +1,117 @@
+"""Fixtures every test package shares: Debian's headless Chromium and `inspector` servers.
+
+Browser tests take ``browser`` (one Chromium for the whole session, launched through
+Playwright with ``executable_path=/usr/bin/chromium``; never ``playwright install``) and open
+their own pages; they are skipped only where that Chromium or Playwright is missing (CI
+installs both). ``inspector_server`` starts an ``inspector`` command that serves a page, waits
+for the line that gives its URL, and stops the process at teardown whatever the test did.
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator:
+    """One headless Chromium (Playwright ``Browser``) for the session."""
+    api = pytest.importorskip("playwright.sync_api")
+    if not CHROMIUM.exists():  # pragma: no cover - CI installs it
+        pytest.skip("Debian's chromium is not installed")
+    with api.sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class ServerProcess:
+    """An ``inspector`` command serving a page: ``proc`` and the ``url`` it printed."""
+
+    def __init__(self, proc: subprocess.Popen[str], url: str) -> None:
+        self.proc, self.url = proc, url
+
+    def stop(self, timeout_s: float = 20.0) -> int:
+        """Ctrl-C, then kill if it ignores that; returns the exit code (raises if killed)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            code = self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()  # never leave a server behind
+            self.proc.wait()
+            raise
+        finally:
+            if self.proc.stdout is not None:
+                self.proc.stdout.close()
+        return code
+
+
+@pytest.fixture
+def inspector_server() -> Iterator[Callable[..., ServerProcess]]:
+    """``start(args, url_prefix="viser: ", timeout_s=60)``: run ``python -m inspector.cli args``.
+
+    Returns once the process printed a line starting with ``url_prefix`` holding an http URL.
+    """
+    started: list[ServerProcess] = []
+
+    def start(
+        args: list[str], *, url_prefix: str = "viser: ", timeout_s: float = 60.0
+    ) -> ServerProcess:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "inspector.cli", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        deadline = time.monotonic() + timeout_s
+        assert proc.stdout is not None
+        seen = []
+        for line in proc.stdout:
+            seen.append(line)
+            m = re.search(r"http://\S+", line) if line.startswith(url_prefix) else None
+            if m:
+                server = ServerProcess(proc, m.group(0))
+                started.append(server)
+                return server
+            if time.monotonic() > deadline:
+                break
+        proc.kill()
+        proc.wait()
+        raise AssertionError(f"inspector {args[0]} did not print its URL:\n{''.join(seen)}")
+
+    yield start
+    for server in started:
+        if server.proc.poll() is None:
+            server.proc.kill()
+            server.proc.wait()
+
+
+def _image_of(page, label: str) -> np.ndarray:  # noqa: ANN001
+    png = page.get_by_text(label, exact=True).locator("xpath=..").locator("img").screenshot()
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+
+
+@pytest.fixture
+def image_of() -> Callable[..., np.ndarray]:
+    """``image_of(page, label)``: (H, W, 3) BGR screenshot of the image under a viser GUI label."""
+    return _image_of
