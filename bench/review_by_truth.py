@@ -11,6 +11,10 @@ one decision at a time):
   ``--fault-mm`` from the true tip (a reviewer sees the drawn cube off the hand);
 - **valid** otherwise.
 
+With ``--ranges`` the reviewer uses the page's "Invalid frames" range instead: an item holding
+faulty frames is judged invalid on the span from its first to its last faulty frame only
+(``decide(..., frames=(lo, hi))``), the rest of the stretch counting as valid.
+
 Then ``inspector export --db DB -o cleaned/`` writes the cleaned manifest that ``inspector
 train`` and ``inspector eval --manifest`` take. The script prints what the decisions did against
 the truth: faulty frames removed / left, good frames removed.
@@ -57,6 +61,9 @@ def main() -> None:
     ap.add_argument("--fault-mm", type=float, default=30.0)
     ap.add_argument("--min-share", type=float, default=0.5)
     ap.add_argument("--reviewer", default="sim-truth")
+    ap.add_argument(
+        "--ranges", action="store_true", help="judge only the faulty span of each item invalid"
+    )
     args = ap.parse_args()
     n_valid = n_invalid = 0
     removed_faulty = removed_good = faulty_total = kept_total = 0
@@ -69,16 +76,22 @@ def main() -> None:
             faulty_total += sum(v > args.fault_mm for v in e.values())
         for item in store.items(status="open"):
             e = errors[item.recording_id]
-            span = [e[f] for f in range(item.frame_start, item.frame_end + 1) if f in e]
-            faulty = sum(v > args.fault_mm for v in span)
-            bad = bool(span) and faulty / len(span) >= args.min_share
-            store.decide(item.id, args.reviewer, "invalid" if bad else "valid")
-            if bad:
-                n_invalid += 1
-                removed_faulty += faulty
-                removed_good += len(span) - faulty
+            frames = [f for f in range(item.frame_start, item.frame_end + 1) if f in e]
+            bad_frames = [f for f in frames if e[f] > args.fault_mm]
+            if args.ranges and bad_frames:
+                lo, hi = bad_frames[0], bad_frames[-1]
+                store.decide(item.id, args.reviewer, "invalid", frames=(lo, hi))
+                judged = [f for f in frames if lo <= f <= hi]
+            elif not args.ranges and frames and len(bad_frames) / len(frames) >= args.min_share:
+                store.decide(item.id, args.reviewer, "invalid")
+                judged = frames
             else:
+                store.decide(item.id, args.reviewer, "valid")
                 n_valid += 1
+                continue
+            n_invalid += 1
+            removed_faulty += sum(e[f] > args.fault_mm for f in judged)
+            removed_good += sum(e[f] <= args.fault_mm for f in judged)
     print(
         f"{args.db}: {n_invalid} items invalid, {n_valid} valid; of {kept_total} kept frames "
         f"{faulty_total} are faulty (> {args.fault_mm:.0f} mm): {removed_faulty} removed, "

@@ -75,6 +75,8 @@ class _Tab:
     closed: bool = False
     shown_at: float = 0.0
     aimed_item: int | None = None  # the item the 3D camera was last pointed at
+    aim: tuple[np.ndarray, np.ndarray] | None = None  # (position, look_at) not yet applied
+    camera_known: bool = False  # the browser has reported its camera (viser needs that first)
 
 
 class ReviewApp:
@@ -201,9 +203,24 @@ class ReviewApp:
         )
         with self._tabs_lock:
             self._tabs[client.client_id] = tab
+        client.camera.on_update(lambda _cam: self._guarded(tab, self._camera_reported))
         with tab.lock:
             self._build_gui(tab)
             self._next(tab)
+
+    def _camera_reported(self, tab: _Tab) -> None:
+        tab.camera_known = True
+        self._aim(tab)
+
+    def _aim(self, tab: _Tab) -> None:
+        """Point the 3D camera where :meth:`_scene` asked, once the browser's camera is known."""
+        if tab.aim is None or not tab.camera_known:
+            return
+        position, look_at = tab.aim
+        tab.aim = None
+        # viser moves look_at along with position, so position goes first.
+        tab.client.camera.position = position
+        tab.client.camera.look_at = look_at
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._tabs_lock:
@@ -232,6 +249,16 @@ class ReviewApp:
         g["reviewer"] = gui.add_text("Reviewer", initial_value=tab.reviewer)
         g["valid"] = gui.add_button("Valid", color="green", hint="the label is right (V)")
         g["invalid"] = gui.add_button("Invalid", color="red", hint="the label is wrong: exclude")
+        g["invalid_range"] = gui.add_multi_slider(
+            "Invalid frames",
+            min=0,
+            max=1,
+            step=1,
+            initial_value=(0, 1),
+            min_range=0,
+            hint="frames of the stretch an Invalid verdict covers; the others count as valid",
+            visible=False,
+        )
         g["unsure"] = gui.add_button("Unsure", color="yellow")
         g["skip"] = gui.add_button("Skip", color="gray", hint="not now; others still see it")
         g["undo"] = gui.add_button("Undo last", hint="withdraw your latest decision")
@@ -314,6 +341,10 @@ class ReviewApp:
             )
             return
         note = tab.gui["note"].value.strip()
+        frames = None
+        if verdict == "invalid" and item.frame_end > item.frame_start:
+            lo, hi = sorted(int(round(v)) for v in tab.gui["invalid_range"].value)
+            frames = (max(lo, item.frame_start), min(hi, item.frame_end))
         try:
             d = tab.store.decide(
                 item.id,
@@ -322,12 +353,15 @@ class ReviewApp:
                 note=note,
                 token=tab.token,
                 expected_version=item.version,
+                frames=frames,
             )
         except ConflictError as exc:
             self._next(tab, prefix=f"**Conflict:** {exc.detail}. Showing the next item.")
             return
         tab.gui["note"].value = ""
         span = f"frames {item.frame_start}–{item.frame_end}"
+        if d.frame_start is not None:
+            span += f"; invalid: frames {d.frame_start}–{d.frame_end}, the rest valid"
         self._next(tab, prefix=f"Saved decision #{d.id}: item {item.id} ({span}) → **{verdict}**.")
 
     def _undo(self, tab: _Tab) -> None:
@@ -443,6 +477,11 @@ class ReviewApp:
         rec_frames = tab.store.recording(item.sequence_id).num_frames
         if rec_frames:
             hi = min(hi, rec_frames - 1)
+        rng = g["invalid_range"]
+        rng.visible = item.frame_end > item.frame_start  # a stretch: its frames can be judged apart
+        if rng.visible:
+            rng.min, rng.max = item.frame_start, item.frame_end
+            rng.value = (item.frame_start, item.frame_end)
         frame = item.frame_start
         scores = tab.store.scores(
             item.recording_id, item.model_id or -1, item.frame_start, item.frame_end
@@ -503,12 +542,6 @@ class ReviewApp:
         if label is None:
             return
         gt = np.asarray(label["T_cam0_tip"], dtype=np.float64).reshape(4, 4)[:3, 3]
-        if tab.aimed_item != item.id:
-            # Aim at the tip once per item (the reviewer may orbit while stepping frames).
-            # viser moves look_at along with position, so position goes first.
-            tab.aimed_item = item.id
-            tab.client.camera.position = gt + np.array([0.25, -0.2, -0.35])
-            tab.client.camera.look_at = gt
         scene.add_frame("/cam0", axes_length=0.05, axes_radius=0.002)
         wxyz, pos = viser_from_T(np.eye(4))
         scene.add_camera_frustum(
@@ -566,6 +599,11 @@ class ReviewApp:
                     scene.remove_by_name(name)
                 except Exception:  # nothing of that name drawn yet
                     pass
+        if tab.aimed_item != item.id:
+            # Aim at the tip once per item (the reviewer may orbit while stepping frames).
+            tab.aimed_item = item.id
+            tab.aim = (gt + np.array([0.25, -0.2, -0.35]), gt)
+            self._aim(tab)
 
     def _heatmap(self, rec_path: Path, label: dict | None) -> np.ndarray | None:
         """|attribution| of cam0 summed over targets, from ``REC.audit-*.mcap`` (optional).

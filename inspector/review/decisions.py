@@ -14,7 +14,7 @@ from pathlib import Path
 
 from inspector.errors import ReviewError
 
-from .records import DECISIVE, VERDICTS, ConflictError, Decision, _decision
+from .records import DECISION_COLUMNS, DECISIVE, VERDICTS, ConflictError, Decision, _decision
 
 
 class DecisionsMixin:
@@ -35,6 +35,7 @@ class DecisionsMixin:
         token: str | None = None,
         expected_version: int | None = None,
         request_id: str | None = None,
+        frames: tuple[int, int] | None = None,
     ) -> Decision:
         """Record one verdict on an item, atomically; committed before this returns.
 
@@ -44,6 +45,9 @@ class DecisionsMixin:
             expected_version: the item version the reviewer looked at; if the item changed
                 since (another reviewer decided it), :class:`ConflictError`.
             request_id: idempotency key of the click; repeating it returns the stored decision.
+            frames: ``(first, last)`` frame of the item that an ``invalid`` verdict covers; the
+                item's other frames count as valid (the export excludes only these). None or
+                the whole stretch: the verdict covers the item.
 
         Raises:
             ConflictError: the item was closed, changed or is held by another reviewer, or this
@@ -51,11 +55,12 @@ class DecisionsMixin:
         """
         if verdict not in VERDICTS:
             raise ReviewError(f"verdict {verdict!r} is not one of {', '.join(VERDICTS)}")
+        if frames is not None and verdict != "invalid":
+            raise ReviewError(f"only an invalid verdict takes a frame range, not {verdict!r}")
         request_id = request_id or uuid.uuid4().hex
         with self._write() as db:
             prior = db.execute(
-                "SELECT id, item_id, reviewer, verdict, note, decided_ns, superseded_by,"
-                " request_id FROM decisions WHERE request_id=?",
+                f"SELECT {DECISION_COLUMNS} FROM decisions WHERE request_id=?",
                 (request_id,),
             ).fetchone()
             if prior is not None:
@@ -69,6 +74,19 @@ class DecisionsMixin:
             if row is None:
                 raise ReviewError(f"no item {item_id}", path=self.path)
             status, version, claim_token, claim_exp, claimed_by, required = row
+            lo = hi = None
+            if frames is not None:
+                first, last = db.execute(
+                    "SELECT frame_start, frame_end FROM items WHERE id=?", (item_id,)
+                ).fetchone()
+                lo, hi = int(frames[0]), int(frames[1])
+                if not first <= lo <= hi <= last:
+                    raise ReviewError(
+                        f"frames {lo}-{hi} are not within item {item_id}'s frames {first}-{last}",
+                        path=self.path,
+                    )
+                if (lo, hi) == (first, last):
+                    lo = hi = None  # the whole stretch
             if status != "open":
                 raise ConflictError(
                     f"item {item_id} was already {status} by another reviewer", path=self.path
@@ -89,9 +107,9 @@ class DecisionsMixin:
                     f"you already have a verdict on item {item_id}; undo it first", path=self.path
                 )
             cur = db.execute(
-                "INSERT INTO decisions (item_id, reviewer, verdict, note, decided_ns, request_id)"
-                " VALUES (?, ?, ?, ?, ?, ?)",
-                (item_id, reviewer, verdict, note, now, request_id),
+                "INSERT INTO decisions (item_id, reviewer, verdict, note, decided_ns, request_id,"
+                " frame_start, frame_end) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (item_id, reviewer, verdict, note, now, request_id, lo, hi),
             )
             decision_id = cur.lastrowid
             self._settle(db, item_id, required, version, now)
@@ -102,8 +120,7 @@ class DecisionsMixin:
                 (item_id, token, now),
             )
             out = db.execute(
-                "SELECT id, item_id, reviewer, verdict, note, decided_ns, superseded_by,"
-                " request_id FROM decisions WHERE id=?",
+                f"SELECT {DECISION_COLUMNS} FROM decisions WHERE id=?",
                 (decision_id,),
             ).fetchone()
         return _decision(out)
@@ -144,17 +161,17 @@ class DecisionsMixin:
         request_id = request_id or uuid.uuid4().hex
         with self._write() as db:
             done = db.execute(
-                "SELECT d.id, d.item_id, d.reviewer, d.verdict, d.note, d.decided_ns,"
-                " d.superseded_by, d.request_id FROM decisions u JOIN decisions d"
-                " ON d.superseded_by=u.id WHERE u.request_id=?",
+                "SELECT "
+                + ", ".join(f"d.{c.strip()}" for c in DECISION_COLUMNS.split(","))
+                + " FROM decisions u JOIN decisions d ON d.superseded_by=u.id"
+                " WHERE u.request_id=?",
                 (request_id,),
             ).fetchone()
             if done is not None:
                 return _decision(done)
             row = db.execute(
-                "SELECT id, item_id, reviewer, verdict, note, decided_ns, superseded_by,"
-                " request_id FROM decisions WHERE reviewer=? AND superseded_by IS NULL AND"
-                " verdict != 'undo' ORDER BY id DESC LIMIT 1",
+                f"SELECT {DECISION_COLUMNS} FROM decisions WHERE reviewer=? AND"
+                " superseded_by IS NULL AND verdict != 'undo' ORDER BY id DESC LIMIT 1",
                 (reviewer,),
             ).fetchone()
             if row is None:
@@ -196,19 +213,15 @@ class DecisionsMixin:
             params.append(item_id)
         if standing_only:
             where.append("superseded_by IS NULL AND verdict != 'undo'")
-        sql = (
-            "SELECT id, item_id, reviewer, verdict, note, decided_ns, superseded_by, request_id"
-            " FROM decisions"
-        )
+        sql = f"SELECT {DECISION_COLUMNS} FROM decisions"
         if where:
             sql += " WHERE " + " AND ".join(where)
         return [_decision(r) for r in self._read(sql + " ORDER BY id", params)]
 
     def last_decision(self, reviewer: str) -> Decision | None:
         rows = self._read(
-            "SELECT id, item_id, reviewer, verdict, note, decided_ns, superseded_by, request_id"
-            " FROM decisions WHERE reviewer=? AND superseded_by IS NULL AND verdict != 'undo'"
-            " ORDER BY id DESC LIMIT 1",
+            f"SELECT {DECISION_COLUMNS} FROM decisions WHERE reviewer=? AND superseded_by IS NULL"
+            " AND verdict != 'undo' ORDER BY id DESC LIMIT 1",
             (reviewer,),
         )
         return _decision(rows[0]) if rows else None

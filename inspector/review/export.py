@@ -10,9 +10,10 @@
      "summary": {"items_open", "items_decided", "frames_excluded"}}
 
 ``exclude`` lists exactly the frames of items whose standing verdict is ``invalid`` (one entry per
-frame of a stretch); ``reason`` is the rules that queued the item ("tip_error,stretch"),
-``reviewer`` the reviewer(s) whose verdicts decided it (comma-separated under double review) and
-``decided_at`` the time of the last of those verdicts. Frames judged valid or unsure and frames
+frame of a stretch; an invalid verdict given to part of a stretch excludes only those frames);
+``reason`` is the rules that queued the item ("tip_error,stretch"), ``reviewer`` the
+reviewer(s) whose verdicts decided it (comma-separated under double review) and ``decided_at``
+the time of the last of those verdicts. Frames judged valid or unsure and frames
 still open stay in the training set.
 
 ``OUT/<sequence_id>/masks/mask_review_pass.csv`` follows HOT3D's mask files
@@ -97,9 +98,17 @@ def excluded_frames(store: ReviewStore) -> list[dict]:
             rows = store.frames(item.recording_id)
             frames_of[item.recording_id] = ([f for f, _ in rows], [t for _, t in rows])
         fi, ts_all = frames_of[item.recording_id]
+        # A verdict on part of the stretch excludes only its frames (the union over reviewers).
+        covered: set[int] = set()
+        for d in standing:
+            a = item.frame_start if d.frame_start is None else d.frame_start
+            b = item.frame_end if d.frame_end is None else d.frame_end
+            covered.update(range(a, b + 1))
         lo = bisect.bisect_left(fi, item.frame_start)
         hi = bisect.bisect_right(fi, item.frame_end)
         for frame_index, ts in zip(fi[lo:hi], ts_all[lo:hi], strict=True):
+            if frame_index not in covered:
+                continue
             out.append(
                 {
                     "sequence_id": rec.sequence_id,

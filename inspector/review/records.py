@@ -7,9 +7,10 @@ from dataclasses import dataclass
 
 from inspector.errors import ReviewError
 
-#: Version 2 added the predicted box, score and orientation to ``frame_scores``
-#: (:data:`MIGRATIONS` upgrades a version-1 file in place).
-SCHEMA_VERSION = 2
+#: Version 2 added the predicted box, score and orientation to ``frame_scores``; version 3 the
+#: frame range of an ``invalid`` verdict that covers only part of a stretch (``decisions``
+#: ``frame_start`` / ``frame_end``). :data:`MIGRATIONS` upgrades older files in place.
+SCHEMA_VERSION = 3
 #: PRAGMA application_id of a review database ("HMDR").
 APPLICATION_ID = 0x484D4452
 VERDICTS = ("valid", "invalid", "unsure", "skip")
@@ -86,7 +87,9 @@ CREATE TABLE decisions (
     note TEXT NOT NULL DEFAULT '',
     decided_ns INTEGER NOT NULL,
     superseded_by INTEGER REFERENCES decisions(id),
-    request_id TEXT UNIQUE
+    request_id TEXT UNIQUE,
+    frame_start INTEGER,
+    frame_end INTEGER
 );
 CREATE INDEX decisions_item ON decisions (item_id, reviewer, superseded_by);
 CREATE INDEX decisions_reviewer ON decisions (reviewer, id);
@@ -111,7 +114,17 @@ _V2_SCORE_COLUMNS = (
 #: from version -> the statements that bring a database of that version to the next one.
 MIGRATIONS: dict[int, tuple[str, ...]] = {
     1: tuple(f"ALTER TABLE frame_scores ADD COLUMN {c} REAL" for c in _V2_SCORE_COLUMNS),
+    2: (
+        "ALTER TABLE decisions ADD COLUMN frame_start INTEGER",
+        "ALTER TABLE decisions ADD COLUMN frame_end INTEGER",
+    ),
 }
+
+#: The ``decisions`` columns in :class:`Decision`'s field order.
+DECISION_COLUMNS = (
+    "id, item_id, reviewer, verdict, note, decided_ns, superseded_by, request_id, frame_start,"
+    " frame_end"
+)
 
 
 @dataclass(frozen=True)
@@ -180,6 +193,10 @@ class Decision:
     decided_ns: int
     superseded_by: int | None
     request_id: str | None
+    #: an ``invalid`` verdict on part of a stretch: the frames it covers (inclusive; the other
+    #: frames of the item count as valid). None: the verdict covers the whole item.
+    frame_start: int | None = None
+    frame_end: int | None = None
 
 
 @dataclass(frozen=True)

@@ -19,8 +19,10 @@ when opened (:data:`~inspector.review.records.MIGRATIONS`, one transaction), a n
 - ``items``: the queue. One item is a stretch of consecutive frames (``frame_start`` ..
   ``frame_end``, inclusive) of one recording, with the rules that fired, the error, a priority,
   a status (``open`` / ``decided`` / ``retired``) and a claim (who holds it, until when).
-- ``decisions``: append-only. A decision names item, reviewer, verdict, note and time; undo never
-  deletes: it appends an ``undo`` row and points the undone decision's ``superseded_by`` at it.
+- ``decisions``: append-only. A decision names item, reviewer, verdict, note and time, and for
+  an ``invalid`` verdict on part of a stretch the frames it covers (schema version 3; the item's
+  other frames count as valid); undo never deletes: it appends an ``undo`` row and points the
+  undone decision's ``superseded_by`` at it.
   ``request_id`` is unique, so a retried click can never record the same decision twice.
 
 Every write runs in ``BEGIN IMMEDIATE`` and is committed before the method returns, so whatever

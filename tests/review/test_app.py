@@ -121,6 +121,35 @@ def test_review_flow_decisions_are_stored(app: ReviewApp, db: Path, browser) -> 
     page.close()
 
 
+def test_invalid_on_part_of_a_stretch(app: ReviewApp, db: Path, browser) -> None:
+    page = new_page(browser, app.url)
+    first = current_item(page)
+    with ReviewStore(db) as s:
+        item = s.item(first)
+    assert item.frame_end > item.frame_start  # the planted faults are all stretches
+    page.get_by_text("Invalid frames", exact=True).wait_for(timeout=10000)
+    # Drag the range's upper thumb (viser's multi-slider) one frame down, as a reviewer would.
+    thumbs = page.locator(".multi-slider-thumb")
+    a, b = thumbs.nth(0).bounding_box(), thumbs.nth(1).bounding_box()
+    step_px = (b["x"] - a["x"]) / (item.frame_end - item.frame_start)
+    x, y = b["x"] + b["width"] / 2, b["y"] + b["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x - step_px, y, steps=8)
+    page.mouse.up()
+    time.sleep(0.5)  # the range reaches the server
+    _, decided = click_and_ack(page, "Invalid")
+    assert decided == first
+    page.get_by_text(
+        f"invalid: frames {item.frame_start}–{item.frame_end - 1}, the rest valid"
+    ).wait_for(timeout=10000)
+    with ReviewStore(db) as s:
+        (d,) = s.decisions()
+        assert (d.item_id, d.verdict) == (first, "invalid")
+        assert (d.frame_start, d.frame_end) == (item.frame_start, item.frame_end - 1)
+    page.close()
+
+
 def test_undo_and_note(app: ReviewApp, db: Path, browser) -> None:
     page = new_page(browser, app.url)
     first = current_item(page)

@@ -102,3 +102,33 @@ def test_load_manifest_rejects_bad_files(tmp_path: Path) -> None:
         load_manifest(tmp_path / "n.json")
     with pytest.raises(ReviewError, match="no cleaned manifest"):
         load_manifest(tmp_path / "missing")
+
+
+def test_an_invalid_verdict_on_part_of_a_stretch_excludes_only_those_frames(
+    store: ReviewStore, tmp_path: Path
+) -> None:
+    fill(store, tmp_path / "a.mcap", n_items=2, stretch=8)  # items: frames 0-7 and 10-17
+    first, second = sorted(store.items(status="open"), key=lambda i: i.frame_start)
+    d = store.decide(first.id, "alice", "invalid", frames=(2, 4), note="glitch in 2-4")
+    assert (d.frame_start, d.frame_end) == (2, 4)
+    assert store.item(first.id).status == "decided" and store.item(first.id).verdict == "invalid"
+    # the whole stretch given as a range is stored as the whole item
+    whole = store.decide(second.id, "bob", "invalid", frames=(10, 17))
+    assert (whole.frame_start, whole.frame_end) == (None, None)
+    manifest = json.loads((export(store, tmp_path / "out").manifest).read_text())
+    got = sorted(e["frame_index"] for e in manifest["exclude"])
+    assert got == [2, 3, 4, *range(10, 18)]
+    # undo withdraws the range with the verdict
+    store.undo_last("alice")
+    manifest = json.loads((export(store, tmp_path / "out2").manifest).read_text())
+    assert sorted(e["frame_index"] for e in manifest["exclude"]) == list(range(10, 18))
+
+
+def test_a_frame_range_is_checked(store: ReviewStore, tmp_path: Path) -> None:
+    fill(store, tmp_path / "a.mcap", n_items=1, stretch=8)
+    (item,) = store.items(status="open")
+    with pytest.raises(ReviewError, match="not within item"):
+        store.decide(item.id, "alice", "invalid", frames=(5, 9))
+    with pytest.raises(ReviewError, match="only an invalid verdict"):
+        store.decide(item.id, "alice", "valid", frames=(1, 2))
+    assert store.decisions() == [] and store.item(item.id).status == "open"

@@ -261,6 +261,8 @@ def test_version_1_database_is_migrated_in_place(tmp_path: Path) -> None:
     db.execute("DROP TABLE frame_scores")
     db.execute(_V1_FRAME_SCORES)
     db.execute("INSERT INTO frame_scores VALUES (?, ?, 7, 41.5, 0.01, 0.02, 0.4)", (rec.id, mid))
+    db.execute("ALTER TABLE decisions DROP COLUMN frame_start")  # added by version 3
+    db.execute("ALTER TABLE decisions DROP COLUMN frame_end")
     db.execute("PRAGMA user_version=1")
     db.execute("COMMIT")
     db.close()
@@ -273,9 +275,11 @@ def test_version_1_database_is_migrated_in_place(tmp_path: Path) -> None:
         s.put_scores(rec.id, mid, [(8, 5.0, (0.0, 0.0, 0.5), ScoreDetail(score=0.5))])
         assert s.score_detail(rec.id, mid, 8).score == 0.5
     db = sqlite3.connect(p)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
     cols = {r[1] for r in db.execute("PRAGMA table_info(frame_scores)")}
     assert {"score", "box0_x0", "box1_y1", "q_w", "q_z"} <= cols
+    cols = {r[1] for r in db.execute("PRAGMA table_info(decisions)")}
+    assert {"frame_start", "frame_end"} <= cols
     db.close()
     ReviewStore(p).close()  # opening a current database again changes nothing
 
