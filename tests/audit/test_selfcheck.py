@@ -72,7 +72,7 @@ def test_cheater_share_clearly_above_the_bundled_model(cheater: _Cheat):
         torch.set_num_threads(prev)
     # The bundled model finds the hand on these frames: its low share is not from looking away.
     assert np.median(np.linalg.norm(uv - cheater.tips, axis=1)) < 10.0
-    # Measured (bench/RESULTS.md): cheater median 13.97, bundled Stereo3D 0.14.
+    # Measured (bench/RESULTS.md): cheater median 13.97, bundled Stereo3D 2.04 (session-2 bundle).
     assert np.median(cheater.shares) > 3.0 * max(np.median(ref), 1.0), (cheater.shares, ref)
     assert (cheater.shares > ref).mean() >= 0.75, (cheater.shares, ref)
 
