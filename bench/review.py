@@ -53,12 +53,12 @@ def textured(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
-def write_recording(path: Path, n: int) -> None:
+def write_recording(path: Path, n: int, image_format: str = "png") -> None:
     rig = default_rig()
     h, w = rig.cam0.height, rig.cam0.width
     rng = np.random.default_rng(0)
     pool = [textured(rng, h, w) for _ in range(8)]
-    with SequenceWriter(path, kind="labelled", rig=rig) as wr:
+    with SequenceWriter(path, kind="labelled", rig=rig, image_format=image_format) as wr:
         for i in range(n):
             ts = 10**9 + FRAME_NS * i
             wr.write_images(i, ts, pool[i % 8], pool[(i + 3) % 8])
@@ -99,7 +99,9 @@ def checkpoint(tmp: Path, given: Path | None) -> tuple[Path, str]:
     return p, "untrained stereo3d (no bundled checkpoint yet)"
 
 
-def bench_scoring(tmp: Path, frames: int, batch: int, ckpt: Path, repeat: int) -> dict:
+def bench_scoring(
+    tmp: Path, frames: int, batch: int, ckpt: Path, repeat: int, image_format: str = "png"
+) -> dict:
     """Best of ``repeat`` interleaved runs of each (the machine is shared: best-of is stabler).
 
     Bare inference runs at every torch thread count from 1 to the cores; its best is the
@@ -110,7 +112,7 @@ def bench_scoring(tmp: Path, frames: int, batch: int, ckpt: Path, repeat: int) -
     import torch
 
     rec = tmp / "bench.mcap"
-    write_recording(rec, frames)
+    write_recording(rec, frames, image_format)
     pred = CheckpointPredictor(ckpt)
     src = RecordingSource(rec)
     pred.bind(src.rig)
@@ -205,6 +207,12 @@ def main() -> None:
     ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--ckpt", type=Path, default=None)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--image-format",
+        choices=("png", "jpeg"),
+        default="png",
+        help="how the benchmark recording stores its images (the format allows both)",
+    )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -213,7 +221,9 @@ def main() -> None:
             f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, "
             f"python {platform.python_version()}; model: {kind}"
         )
-        s = bench_scoring(tmp, args.frames, args.batch_size, ckpt, args.repeat)
+        s = bench_scoring(
+            tmp, args.frames, args.batch_size, ckpt, args.repeat, image_format=args.image_format
+        )
         bare = ", ".join(f"{n} thread(s) {v:.1f}" for n, v in s["bare_fps"].items())
         print(f"(a) bare inference frames/s: {bare}; best {s['best_bare_fps']:.1f}")
         for n, v in s["scoring_fps"].items():
