@@ -4,7 +4,8 @@
     them on a background thread, model inference, per-batch commits of the scores, rules, queue
     update) over an N-frame labelled recording, in frames/s, divided by the bare inference
     (``CheckpointPredictor.infer`` on the same frames, already decoded and resized) in this run.
-    Target >= 0.7.
+    Target >= 0.7. ``--image-format`` picks how the recording stores its images (png, jpeg, or
+    raw: foxglove.RawImage mono8, nothing to decode).
 (b) Next-item fetch: median time of ``claim_next`` (the write transaction that hands a tab its
     item) and of ``peek_next`` (the read alone) with 100,000 open items queued, divided by the
     same with 100 items. Target <= 2 (the queue index makes the fetch O(log n)).
@@ -209,9 +210,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument(
         "--image-format",
-        choices=("png", "jpeg"),
+        choices=("png", "jpeg", "raw"),
         default="png",
-        help="how the benchmark recording stores its images (the format allows both)",
+        help="how the benchmark recording stores its images (the format allows all three)",
     )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:

@@ -26,7 +26,12 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--seed", type=_int, default=0, help="random seed (default 0)")
         parser.add_argument("--size", default="640x480", help="image size WxH (default 640x480)")
         parser.add_argument("--lighting", default=None, help="lighting (default: from the seed)")
-        parser.add_argument("--image-format", default="png", choices=("png", "jpeg"))
+        parser.add_argument(
+            "--image-format",
+            default="png",
+            choices=("png", "jpeg", "raw"),
+            help="png (default), jpeg, or raw: foxglove.RawImage mono8 (fast to read, larger)",
+        )
         parser.add_argument(
             "--calibration-only",
             action="store_true",
@@ -68,7 +73,12 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             default=24,
             help="views of each hand-eye capture (default 24; fewer only for quick tests)",
         )
-        parser.add_argument("--image-format", default="png", choices=("png", "jpeg"))
+        parser.add_argument(
+            "--image-format",
+            default="png",
+            choices=("png", "jpeg", "raw"),
+            help="png (default), jpeg, or raw: foxglove.RawImage mono8 (fast to read, larger)",
+        )
         parser.add_argument("--no-progress", action="store_true", help="no progress bar")
         parser.set_defaults(func=_dataset)
     else:  # pragma: no cover - cli.COMMANDS names only these two

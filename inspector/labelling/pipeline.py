@@ -244,7 +244,11 @@ def _write(
     report: LabelReport,
     progress: Callable[[int, int], None] | None,
 ) -> None:
-    with SequenceWriter(tmp, kind="labelled", rig=rig, sequence_id=reader.sequence_id) as w:
+    # Images are copied as stored; raw (mono8) images keep their zstd chunks.
+    storage = "raw" if reader.num_frames and reader.image_storage() == "raw" else "png"
+    with SequenceWriter(
+        tmp, kind="labelled", rig=rig, sequence_id=reader.sequence_id, image_format=storage
+    ) as w:
         w.copy_metadata(reader)
         w.copy_messages(reader)
         T_cam1_cam0 = se3_inverse(rig.T_cam0_cam1)

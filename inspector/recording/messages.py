@@ -22,6 +22,7 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.timestamp_pb2 import Timestamp
 from numpy.typing import ArrayLike, NDArray
 
@@ -41,6 +42,8 @@ __all__ = [
     "parse_annotations",
     "parse_calibration",
     "parse_pose_xyzw",
+    "parse_raw_image",
+    "raw_image_message",
     "parse_transforms",
     "pose_message",
     "set_timestamp",
@@ -51,6 +54,9 @@ RGBA = tuple[float, float, float, float]
 
 #: Values of CompressedImage.format this format allows.
 IMAGE_FORMATS = ("png", "jpeg")
+#: How a writer stores camera images: ``foxglove.CompressedImage`` (png, jpeg) or, for ``raw``,
+#: ``foxglove.RawImage`` mono8 in zstd-compressed chunks (no image codec to run when reading).
+STORAGE_FORMATS = ("png", "jpeg", "raw")
 
 
 @functools.cache
@@ -94,6 +100,39 @@ def decode_image(data: bytes | memoryview, fmt: str) -> NDArray[np.uint8] | None
     if buf.size == 0:
         return None
     return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+
+
+def raw_image_message(timestamp_ns_: int, frame_id: str, image: NDArray[np.uint8]) -> RawImage:
+    """``foxglove.RawImage`` of an (H, W) uint8 image: encoding ``mono8``, step = width."""
+    h, w = image.shape
+    msg = RawImage(
+        frame_id=frame_id,
+        width=w,
+        height=h,
+        encoding="mono8",
+        step=w,
+        data=np.ascontiguousarray(image, dtype=np.uint8).tobytes(),
+    )
+    set_timestamp(msg.timestamp, timestamp_ns_)
+    return msg
+
+
+def parse_raw_image(msg: RawImage) -> NDArray[np.uint8]:
+    """(H, W) uint8 view of a mono8 ``foxglove.RawImage``.
+
+    Raises:
+        ValueError: another encoding, or data that does not hold ``height`` rows of ``step``.
+    """
+    if msg.encoding != "mono8":
+        raise ValueError(f"RawImage encoding {msg.encoding!r}: expected mono8")
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    if w < 1 or h < 1 or step < w:
+        raise ValueError(f"RawImage is {w}x{h} with step {step}: expected step >= width >= 1")
+    if len(msg.data) != step * h:
+        raise ValueError(
+            f"RawImage data is {len(msg.data)} bytes: expected step x height = {step * h}"
+        )
+    return np.frombuffer(msg.data, dtype=np.uint8).reshape(h, step)[:, :w]
 
 
 def image_message(timestamp_ns_: int, frame_id: str, data: bytes, fmt: str) -> CompressedImage:

@@ -21,6 +21,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.message import DecodeError
 
 from inspector.errors import InputError, InspectorError, RecordingError
@@ -269,8 +270,8 @@ class SequenceReader:
         if self._frames is not None:
             return self._frames
         self.mcap.index_topics(s.IMAGE_TOPICS)
-        loc0 = self._require(s.TOPIC_CAM0_IMAGE, CompressedImage.DESCRIPTOR.full_name)
-        loc1 = self._require(s.TOPIC_CAM1_IMAGE, CompressedImage.DESCRIPTOR.full_name)
+        loc0 = self._require_image_topic(s.TOPIC_CAM0_IMAGE)
+        loc1 = self._require_image_topic(s.TOPIC_CAM1_IMAGE)
         n = min(len(loc0), len(loc1))
         mismatch = np.flatnonzero(loc0.times_ns[:n] != loc1.times_ns[:n])
         if len(mismatch) or len(loc0) != len(loc1):
@@ -315,9 +316,27 @@ class SequenceReader:
             return (int(self.rig.cam0.height), int(self.rig.cam0.width))
         return None
 
+    def _require_image_topic(self, topic: str) -> MessageLocations:
+        """Locations of an image topic: ``foxglove.CompressedImage`` or ``foxglove.RawImage``."""
+        if self.image_storage(topic) == "raw":
+            return self._require(topic, RawImage.DESCRIPTOR.full_name)
+        return self._require(topic, CompressedImage.DESCRIPTOR.full_name)
+
+    def image_storage(self, topic: str = s.TOPIC_CAM0_IMAGE) -> str:
+        """How ``topic``'s images are stored: ``compressed`` (png / jpeg) or ``raw`` (mono8)."""
+        sch = self.mcap.schema_of(topic)
+        raw = sch is not None and sch.name == RawImage.DESCRIPTOR.full_name
+        return "raw" if raw else "compressed"
+
     def _decode(
         self, raw: RawMessage, topic: str, frame: int | None, size: tuple[int, int] | None
     ) -> np.ndarray:
+        if self.image_storage(topic) == "raw":
+            try:
+                img = m.parse_raw_image(self._parse(RawImage, raw, topic, frame=frame))
+            except ValueError as exc:
+                raise RecordingError(str(exc), path=self.path, topic=topic, frame=frame) from None
+            return self._check_size(img, topic, frame, size)
         msg = self._parse(CompressedImage, raw, topic, frame=frame)
         fmt = msg.format.lower()
         if fmt not in ("png", "jpeg", "jpg"):
@@ -340,6 +359,11 @@ class SequenceReader:
                 topic=topic,
                 frame=frame,
             )
+        return self._check_size(img, topic, frame, size)
+
+    def _check_size(
+        self, img: np.ndarray, topic: str, frame: int | None, size: tuple[int, int] | None
+    ) -> np.ndarray:
         if size is not None and img.shape != size:
             raise RecordingError(
                 f"image is {img.shape[1]}x{img.shape[0]}: expected {size[1]}x{size[0]} "
@@ -469,8 +493,8 @@ class SequenceReader:
             yield raw.log_time, obj
 
     def images(self, topic: str) -> Iterator[tuple[int, np.ndarray]]:
-        """(timestamp_ns, (H, W) uint8) of a ``foxglove.CompressedImage`` topic, in time order."""
-        loc = self._require(topic, CompressedImage.DESCRIPTOR.full_name)
+        """(timestamp_ns, (H, W) uint8) of an image topic (Compressed- or RawImage), in order."""
+        loc = self._require_image_topic(topic)
         for k in range(len(loc)):
             raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]))
             yield raw.log_time, self._decode(raw, topic, k, None)

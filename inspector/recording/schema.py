@@ -15,6 +15,7 @@ from inspector.errors import FormatVersionError, RecordingError
 __all__ = [
     "FORMAT_MAJOR",
     "FORMAT_VERSION",
+    "FORMAT_VERSION_RAW_IMAGES",
     "KINDS",
     "META_CALIBRATION",
     "META_HMD",
@@ -30,8 +31,10 @@ __all__ = [
 ]
 
 #: The version this code writes. Readers accept any 1.x file; minor versions only add topics,
-#: metadata records or optional fields.
+#: metadata records or optional fields, or (1.1) an alternative schema for the camera image topics
+#: (``foxglove.RawImage``): files that use it say 1.1, every other file 1.0.
 FORMAT_VERSION = "1.0"
+FORMAT_VERSION_RAW_IMAGES = "1.1"
 FORMAT_MAJOR = 1
 
 #: File kinds (metadata ``hmd_inspector.kind``).

@@ -31,6 +31,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from numpy.typing import ArrayLike
@@ -70,7 +71,8 @@ class SequenceWriter:
             camera images must have the rig's size.
         metadata: extra metadata records, ``{name: {field: JSON-serializable value}}``, written
             at the start of the file (e.g. ``session``, ``controller``, ``truth``).
-        image_format: ``png`` (lossless, default) or ``jpeg``.
+        image_format: ``png`` (lossless, default), ``jpeg``, or ``raw``: ``foxglove.RawImage``
+            mono8, lossless and with nothing to decode when read (chunks then default to zstd).
         jpeg_quality: 1..100, for ``jpeg``.
         sequence_id: the sequence's id (a new UUID when None). A labelled file keeps its raw
             file's id; a predictions file names the id of the sequence it predicts.
@@ -78,7 +80,7 @@ class SequenceWriter:
         compression: chunk compression: ``zstd``, ``lz4``, ``none`` or ``auto`` (default):
             ``none`` for the image-bearing kinds (raw, labelled, calibration), whose bytes are
             almost all PNG/JPEG that zstd cannot shrink (it saves < 0.1% for ~3% of the write
-            cost), ``zstd`` for the others.
+            cost), ``zstd`` for the others and for ``image_format="raw"``.
         flush_interval_s: the chunk in progress is written out at least this often.
 
     Raises:
@@ -106,14 +108,14 @@ class SequenceWriter:
         self.path = Path(path)
         if kind not in s.KINDS:
             raise InputError(f"kind {kind!r}: expected one of {', '.join(s.KINDS)}", path=path)
-        if image_format not in m.IMAGE_FORMATS:
+        if image_format not in m.STORAGE_FORMATS:
             raise InputError(
-                f"image_format {image_format!r}: expected one of {m.IMAGE_FORMATS}", path=path
+                f"image_format {image_format!r}: expected one of {m.STORAGE_FORMATS}", path=path
             )
         if not 1 <= int(jpeg_quality) <= 100:
             raise InputError(f"jpeg_quality {jpeg_quality}: expected 1..100", path=path)
         if compression == "auto":
-            compression = "none" if kind in _IMAGE_KINDS else "zstd"
+            compression = "none" if kind in _IMAGE_KINDS and image_format != "raw" else "zstd"
         if compression not in _COMPRESSION:
             raise InputError(
                 f"compression {compression!r}: expected auto or one of {list(_COMPRESSION)}",
@@ -146,7 +148,9 @@ class SequenceWriter:
             (
                 s.META_HMD,
                 {
-                    "format_version": s.FORMAT_VERSION,
+                    "format_version": (
+                        s.FORMAT_VERSION_RAW_IMAGES if image_format == "raw" else s.FORMAT_VERSION
+                    ),
                     "kind": kind,
                     "sequence_id": self.sequence_id,
                     "writer": f"hmd-inspector {__version__}",
@@ -384,18 +388,24 @@ class SequenceWriter:
         im0 = v.mono8(self.path, image0, s.TOPIC_CAM0_IMAGE, frame_index, size, src)
         im1 = v.mono8(self.path, image1, s.TOPIC_CAM1_IMAGE, frame_index, size or im0.shape, src)
         fmt = self.image_format
-        d0 = m.image_message(
-            ts, "cam0", m.encode_image(im0, fmt, jpeg_quality=self.jpeg_quality), fmt
-        )
-        d1 = m.image_message(
-            ts, "cam1", m.encode_image(im1, fmt, jpeg_quality=self.jpeg_quality), fmt
-        )
+        if fmt == "raw":
+            cls: Any = RawImage
+            d0: Any = m.raw_image_message(ts, "cam0", im0)
+            d1: Any = m.raw_image_message(ts, "cam1", im1)
+        else:
+            cls = CompressedImage
+            d0 = m.image_message(
+                ts, "cam0", m.encode_image(im0, fmt, jpeg_quality=self.jpeg_quality), fmt
+            )
+            d1 = m.image_message(
+                ts, "cam1", m.encode_image(im1, fmt, jpeg_quality=self.jpeg_quality), fmt
+            )
         b0, b1 = d0.SerializeToString(), d1.SerializeToString()
         with _signals.busy():
             self._check_open(s.TOPIC_CAM0_IMAGE)
             self._ensure_static(ts)
-            c0 = self._proto_channel(s.TOPIC_CAM0_IMAGE, CompressedImage)
-            c1 = self._proto_channel(s.TOPIC_CAM1_IMAGE, CompressedImage)
+            c0 = self._proto_channel(s.TOPIC_CAM0_IMAGE, cls)
+            c1 = self._proto_channel(s.TOPIC_CAM1_IMAGE, cls)
             self._add(c0, ts, b0, sequence=self._num_frames)
             self._add(c1, ts, b1, sequence=self._num_frames)
             if self._image_size is None:
@@ -418,7 +428,7 @@ class SequenceWriter:
             raise self._err("write camera pairs with write_images()", topic=topic)
         ts = v.timestamp(self.path, timestamp_ns, topic)
         im = v.mono8(self.path, image, topic, None, None)
-        fmt = self.image_format
+        fmt = "png" if self.image_format == "raw" else self.image_format  # calibration captures
         data = m.image_message(
             ts, frame_id, m.encode_image(im, fmt, jpeg_quality=self.jpeg_quality), fmt
         )

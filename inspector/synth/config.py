@@ -45,7 +45,7 @@ class SynthConfig:
         size: (width, height) of the images; the rig is the default rig scaled to it.
         lighting: a name of ``LIGHTINGS``, or None to draw one from the seed.
         calibration_only: write only the calibration captures (kind ``calibration``).
-        image_format: ``png`` or ``jpeg``.
+        image_format: ``png``, ``jpeg`` or ``raw`` (``foxglove.RawImage`` mono8, zstd chunks).
         handeye_views: views of the hand-eye capture (24; fewer only for quick tests).
     """
 
@@ -89,9 +89,10 @@ class SynthConfig:
                 f"handeye views must be an integer in 3..200, got {self.handeye_views!r}",
                 field="handeye_views",
             )
-        if self.image_format not in ("png", "jpeg"):
+        if self.image_format not in ("png", "jpeg", "raw"):
             raise InputError(
-                f"image format {self.image_format!r}: expected png or jpeg", field="image_format"
+                f"image format {self.image_format!r}: expected png, jpeg or raw",
+                field="image_format",
             )
 
     def key(self) -> str:

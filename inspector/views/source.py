@@ -244,7 +244,8 @@ class SequenceSource:
                 only (``FrameInput.images`` is (None, None)).
             encoded: give the images as stored (``FrameInput.encoded``: PNG or JPEG bytes)
                 instead of decoding them (``images`` is then (None, None)): Rerun logs them
-                as they are, lossless and without a decode / encode round trip.
+                as they are, lossless and without a decode / encode round trip. A recording
+                of raw (mono8) images has no encoded form: its frames come decoded.
         """
         idx = range(*slice(start, stop, step).indices(self.num_frames))
         if len(idx) == 0:
@@ -266,7 +267,7 @@ class SequenceSource:
             return head[1] if head is not None and head[0] == ts else None
 
         frames: Iterator[Any]
-        if images and encoded:
+        if images and encoded and self.sequence.image_storage() != "raw":
             frames = self._encoded_frames(idx)
         elif images:
             frames = self.sequence.iter_frames(idx.start, idx.stop, idx.step)

@@ -115,6 +115,7 @@ def write_fake_capture(
     ),
     duplicate_vicon_ts: bool = False,
     seed: int = 0,
+    image_format: str = "png",
 ) -> FakeTruth:
     """Writes the capture to ``path`` and returns its truth.
 
@@ -178,7 +179,7 @@ def write_fake_capture(
     }
     T_cam0_tip_true = _hand((frame_ns - T0_NS) * 1e-9)
     blank = np.zeros((rig.cam0.height, rig.cam0.width), np.uint8)
-    with SequenceWriter(path, kind="raw", rig=rig, metadata=meta) as w:
+    with SequenceWriter(path, kind="raw", rig=rig, metadata=meta, image_format=image_format) as w:
         for i, t in enumerate(frame_ns):
             w.write_images(i, int(t), blank, blank)
             w.write_json(

@@ -36,6 +36,18 @@ def short_no_handeye(tmp_path_factory):
     return p
 
 
+def test_raw_images_stay_raw_when_labelled(tmp_path):
+    raw = tmp_path / "raw.mcap"
+    write_fake_capture(raw, seconds=3.0, dropouts=(), image_format="raw")
+    out = tmp_path / "labelled.mcap"
+    label_capture(raw, out)
+    with SequenceReader(raw) as r, SequenceReader(out) as lab:
+        assert lab.image_storage() == r.image_storage() == "raw"
+        assert lab.metadata["hmd_inspector"]["format_version"] == "1.1"
+        np.testing.assert_array_equal(lab.frame(5).image1, r.frame(5).image1)
+        assert lab.topics()["/labels"].count == r.num_frames
+
+
 def test_labelled_file_holds_raw_streams_and_labels(fake):
     raw, out, truth, report, digest = fake
     assert hashlib.sha256(raw.read_bytes()).hexdigest() == digest  # input untouched
