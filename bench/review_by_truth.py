@@ -28,31 +28,12 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from inspector.recording import SequenceReader  # noqa: E402
+from review_recall import truth_errors  # noqa: E402  (bench/ is on sys.path when run)
+
 from inspector.review.store import ReviewStore  # noqa: E402
-
-
-def label_errors_mm(path: Path) -> dict[int, float]:
-    """Per kept frame: |label tip - true tip| in mm (the recording must carry /truth/frame)."""
-    with SequenceReader(path) as r:
-        truth = {int(t["frame_index"]): t for _ts, t in r.json_messages("/truth/frame")}
-        labels = [lab for _ts, lab in r.json_messages("/labels")]
-    if not truth:
-        raise SystemExit(f"{path}: no /truth/frame (not a simulated capture)")
-    err = {}
-    for lab in labels:
-        if not lab["kept"]:
-            continue
-        i = int(lab["frame_index"])
-        a = np.reshape(lab["T_cam0_tip"], (4, 4))[:3, 3]
-        b = np.reshape(truth[i]["T_cam0_tip"], (4, 4))[:3, 3]
-        err[i] = float(np.linalg.norm(a - b) * 1000)
-    return err
 
 
 def main() -> None:
@@ -70,7 +51,7 @@ def main() -> None:
     with ReviewStore(args.db) as store:
         errors: dict[int, dict[int, float]] = {}
         for rec in store.recordings():
-            errors[rec.id] = label_errors_mm(store.check_recording(rec))
+            errors[rec.id] = truth_errors(store.check_recording(rec))[0]
             e = errors[rec.id]
             kept_total += len(e)
             faulty_total += sum(v > args.fault_mm for v in e.values())

@@ -42,6 +42,8 @@ def truth_errors(path: Path) -> tuple[dict[int, float], dict[int, str]]:
     with SequenceReader(path) as r:
         truth = {int(t["frame_index"]): t for _ts, t in r.json_messages("/truth/frame")}
         labels = [lab for _ts, lab in r.json_messages("/labels")]
+    if not truth:
+        raise SystemExit(f"{path}: no /truth/frame (not a simulated capture)")
     err, state = {}, {}
     for lab in labels:
         i = int(lab["frame_index"])

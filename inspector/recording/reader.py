@@ -433,6 +433,48 @@ class SequenceReader:
         for i in range(*slice(start, stop, step).indices(self.num_frames)):
             yield self.frame(i)
 
+    def iter_encoded_frames(
+        self, start: int = 0, stop: int | None = None, step: int = 1
+    ) -> Iterator[tuple[int, int, bytes, bytes]]:
+        """Frames ``start:stop:step`` as stored, without decoding, streamed in log-time order.
+
+        Yields:
+            (index, timestamp_ns, cam0 bytes, cam1 bytes): the PNG / JPEG data of each pair.
+
+        Raises:
+            RecordingError: the images are stored raw (no encoded form: use ``iter_frames``),
+                the two cameras' images are not paired, or a message is not a CompressedImage.
+        """
+        if self.image_storage() == "raw":
+            raise RecordingError(
+                "images are stored raw (foxglove.RawImage): there are no encoded bytes",
+                path=self.path,
+                topic=s.TOPIC_CAM0_IMAGE,
+            )
+        idx = range(*slice(start, stop, step).indices(self.num_frames))
+        if len(idx) == 0:
+            return
+        ts_all = self.timestamps_ns
+        end = idx.stop if idx.step > 0 else None
+        its = [self.mcap.messages(t, start=idx.start, stop=end) for t in s.IMAGE_TOPICS]
+        for k, (r0, r1) in enumerate(zip(*its, strict=False)):
+            if k % idx.step:
+                continue
+            i = idx.start + k
+            ts = int(ts_all[i])
+            data = []
+            for topic, raw in zip(s.IMAGE_TOPICS, (r0, r1), strict=True):
+                if int(raw.log_time) != ts:
+                    raise RecordingError(
+                        f"image at t={raw.log_time} ns is not frame {i}'s ({ts} ns): the two "
+                        "cameras' images are not paired",
+                        path=self.path,
+                        topic=topic,
+                        frame=i,
+                    )
+                data.append(bytes(self._parse(CompressedImage, raw, topic, frame=i).data))
+            yield i, ts, data[0], data[1]
+
     # ---------------------------------------------------------------------------------------
     # Other streams
 

@@ -14,7 +14,15 @@ from pathlib import Path
 
 from inspector.errors import ReviewError
 
-from .records import DECISION_COLUMNS, DECISIVE, VERDICTS, ConflictError, Decision, _decision
+from .records import (
+    DECISION_COLUMNS,
+    DECISION_FIELDS,
+    DECISIVE,
+    VERDICTS,
+    ConflictError,
+    Decision,
+    _decision,
+)
 
 
 class DecisionsMixin:
@@ -162,7 +170,7 @@ class DecisionsMixin:
         with self._write() as db:
             done = db.execute(
                 "SELECT "
-                + ", ".join(f"d.{c.strip()}" for c in DECISION_COLUMNS.split(","))
+                + ", ".join(f"d.{c}" for c in DECISION_FIELDS)
                 + " FROM decisions u JOIN decisions d ON d.superseded_by=u.id"
                 " WHERE u.request_id=?",
                 (request_id,),

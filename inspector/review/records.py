@@ -121,10 +121,19 @@ MIGRATIONS: dict[int, tuple[str, ...]] = {
 }
 
 #: The ``decisions`` columns in :class:`Decision`'s field order.
-DECISION_COLUMNS = (
-    "id, item_id, reviewer, verdict, note, decided_ns, superseded_by, request_id, frame_start,"
-    " frame_end"
+DECISION_FIELDS = (
+    "id",
+    "item_id",
+    "reviewer",
+    "verdict",
+    "note",
+    "decided_ns",
+    "superseded_by",
+    "request_id",
+    "frame_start",
+    "frame_end",
 )
+DECISION_COLUMNS = ", ".join(DECISION_FIELDS)
 
 
 @dataclass(frozen=True)

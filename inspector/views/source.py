@@ -16,8 +16,6 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-from google.protobuf.message import DecodeError
 
 from inspector.errors import InputError, RecordingError
 from inspector.geometry.conventions import T_from_list
@@ -39,7 +37,6 @@ class _Reader(Protocol):  # the part of SequenceReader used here
     path: Path
     kind: str
     sequence_id: str
-    mcap: Any
 
     @property
     def metadata(self) -> dict[str, dict[str, Any]]: ...
@@ -55,6 +52,10 @@ class _Reader(Protocol):  # the part of SequenceReader used here
     def iter_frames(
         self, start: int = 0, stop: int | None = None, step: int = 1
     ) -> Iterator[Any]: ...
+    def iter_encoded_frames(
+        self, start: int = 0, stop: int | None = None, step: int = 1
+    ) -> Iterator[tuple[int, int, bytes, bytes]]: ...
+    def image_storage(self, topic: str = ...) -> str: ...
     def json_messages(
         self, topic: str, *, start_ns: int | None = None, end_ns: int | None = None
     ) -> Iterator[tuple[int, dict[str, Any]]]: ...
@@ -268,7 +269,10 @@ class SequenceSource:
 
         frames: Iterator[Any]
         if images and encoded and self.sequence.image_storage() != "raw":
-            frames = self._encoded_frames(idx)
+            frames = (
+                _Encoded(*f)
+                for f in self.sequence.iter_encoded_frames(idx.start, idx.stop, idx.step)
+            )
         elif images:
             frames = self.sequence.iter_frames(idx.start, idx.stop, idx.step)
         else:
@@ -327,38 +331,6 @@ class SequenceSource:
             if box is not None and np.all(np.isfinite(np.asarray(box, dtype=np.float64))):
                 pred = replace(pred, matched_anchors_xyxy={0: matcher(np.asarray(box, np.float64))})
         return pred
-
-    def _encoded_frames(self, idx: range) -> Iterator[_Encoded]:
-        """The stored image bytes of frames ``idx`` (both cameras), checked for pairing."""
-        mcap = self.sequence.mcap
-        stop = idx.stop if idx.step > 0 else None
-        its = [mcap.messages(t, start=idx.start, stop=stop) for t in s.IMAGE_TOPICS]
-        for k, (r0, r1) in enumerate(zip(*its, strict=False)):
-            if k % idx.step:
-                continue
-            i = idx.start + k
-            ts = int(self.timestamps_ns[i])
-            data = []
-            for topic, raw in zip(s.IMAGE_TOPICS, (r0, r1), strict=True):
-                if int(raw.log_time) != ts:
-                    raise RecordingError(
-                        f"image at t={raw.log_time} ns is not frame {i}'s ({ts} ns): the two "
-                        "cameras' images are not paired",
-                        path=self.sequence.path,
-                        topic=topic,
-                        frame=i,
-                    )
-                try:
-                    msg = CompressedImage.FromString(bytes(raw.data))
-                except DecodeError as exc:
-                    raise RecordingError(
-                        f"not a foxglove.CompressedImage: {exc}",
-                        path=self.sequence.path,
-                        topic=topic,
-                        frame=i,
-                    ) from None
-                data.append(bytes(msg.data))
-            yield _Encoded(i, ts, data[0], data[1])
 
     def _frame_input(
         self, fr: Any, label: dict | None, preds: list[Prediction | None]

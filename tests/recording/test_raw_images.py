@@ -32,6 +32,8 @@ def test_raw_images_round_trip_lossless(raw_file: Path) -> None:
             a, b = frame_images(i)
             np.testing.assert_array_equal(f.image0, a)
             np.testing.assert_array_equal(f.image1, b)
+        with pytest.raises(RecordingError, match="stored raw"):
+            next(r.iter_encoded_frames())
         got = [img for _ts, img in r.images("/cam1/image")]
         np.testing.assert_array_equal(got[3], frame_images(3)[1])
         assert r.topics()["/cam0/image"].schema == "foxglove.RawImage"
