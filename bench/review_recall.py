@@ -41,16 +41,16 @@ def truth_errors(path: Path) -> tuple[dict[int, float], dict[int, str]]:
     """Per frame: |label tip - true tip| in mm (kept frames) and the simulator's vicon_state."""
     with SequenceReader(path) as r:
         truth = {int(t["frame_index"]): t for _ts, t in r.json_messages("/truth/frame")}
-        labels = [lab for _ts, lab in r.json_messages("/labels")]
+        labels = list(r.labels())
     if not truth:
         raise SystemExit(f"{path}: no /truth/frame (not a simulated capture)")
     err, state = {}, {}
     for lab in labels:
-        i = int(lab["frame_index"])
+        i = lab.frame_index
         state[i] = truth[i]["vicon_state"]
-        if not lab["kept"]:
+        if not lab.kept:
             continue
-        a = np.reshape(lab["T_cam0_tip"], (4, 4))[:3, 3]
+        a = lab.tip_cam0
         b = np.reshape(truth[i]["T_cam0_tip"], (4, 4))[:3, 3]
         err[i] = float(np.linalg.norm(a - b) * 1000)
     return err, state

@@ -27,6 +27,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -36,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from inspector.recording import SequenceReader, SequenceWriter  # noqa: E402
+from inspector.recording.records import Detection, FrameLabel, PredictionFrame  # noqa: E402
 
 FRAME_NS = 33_333_333
 
@@ -54,48 +56,32 @@ def make_base(folder: Path, frames: int, seed: int) -> Path:
     return seq
 
 
-def _fake_prediction(label: dict, rng: np.random.Generator, rig) -> dict:  # noqa: ANN001
+def _fake_prediction(label: FrameLabel, rng: np.random.Generator, rig) -> PredictionFrame:  # noqa: ANN001
     """A ``/pred/frame`` record near the label (model.predict's layout)."""
     from inspector.views.overlays import unproject_uvz
 
     dets = []
-    cams = label["cams"]
+    cams = label.cams
     for k, score in enumerate((0.9, 0.3, 0.05)):
-        fields = {}
-        for c in (0, 1):
-            uv = np.asarray(cams[c]["tip_uv"], np.float64) + rng.normal(0, 2 + 4 * k, 2)
-            fields[f"tip_uv{c}"] = uv.tolist()
-            fields[f"tip_z{c}"] = float(cams[c]["tip_z"]) * (1 + rng.normal(0, 0.03))
-        box = np.asarray(cams[0]["box_xyxy"], np.float64)
-        if not np.all(np.isfinite(box)):
+        tip_uv = {c: cams[c].tip_uv + rng.normal(0, 2 + 4 * k, 2) for c in (0, 1)}
+        tip_z = {c: float(cams[c].tip_z) * (1 + rng.normal(0, 0.03)) for c in (0, 1)}
+        box = cams[0].box_xyxy
+        if box is None:
             box = np.array([300.0, 200.0, 340.0, 260.0])
         box = box + rng.normal(0, 3 + 5 * k, 4)
-        p, ok = unproject_uvz(rig.cam0, np.asarray(fields["tip_uv0"]), fields["tip_z0"])
+        p, ok = unproject_uvz(rig.cam0, tip_uv[0], tip_z[0])
         dets.append(
-            {
-                "score": score,
-                "box_xyxy": box.tolist(),
-                "anchor_index": 100 + k,
-                "anchor_xyxy": (box + 4).tolist(),
-                "fields": fields,
-                "tip_cam0_xyz": p.tolist() if ok else None,
-                "q_cam0_tip_xyzw": None,
-                "ypr_cam0_tip": None,
-            }
+            Detection(
+                score=score,
+                box_xyxy=box,
+                anchor_index=100 + k,
+                anchor_xyxy=box + 4,
+                tip_uv=tip_uv,
+                tip_z=tip_z,
+                tip_cam0_xyz=p if ok else None,
+            )
         )
-    top = dets[0]
-    return {
-        "frame_index": label["frame_index"],
-        "timestamp_ns": label["timestamp_ns"],
-        "score": top["score"],
-        "box_xyxy": top["box_xyxy"],
-        "anchor_index": top["anchor_index"],
-        **{k: top["fields"][k] for k in ("tip_uv0", "tip_z0", "tip_uv1", "tip_z1")},
-        "tip_cam0_xyz": top["tip_cam0_xyz"],
-        "q_cam0_tip_xyzw": None,
-        "ypr_cam0_tip": None,
-        "detections": dets,
-    }
+    return PredictionFrame(label.frame_index, label.timestamp_ns, tuple(dets))
 
 
 def tile(base: Path, out: Path, pred_out: Path, n: int) -> None:
@@ -107,7 +93,7 @@ def tile(base: Path, out: Path, pred_out: Path, n: int) -> None:
     with SequenceReader(base) as r:
         rig = r.rig
         meta = {k: v for k, v in r.metadata.items() if k not in ("hmd_inspector", "calibration")}
-        labels = [rec for _, rec in r.json_messages("/labels")]
+        labels = list(r.labels())
         frames = [r.frame(i) for i in range(r.num_frames)]
         t0 = int(r.timestamps_ns[0])
         with SequenceWriter(out, kind="labelled", rig=rig, metadata=meta) as w:
@@ -115,16 +101,16 @@ def tile(base: Path, out: Path, pred_out: Path, n: int) -> None:
                 src = i % len(frames)
                 ts = t0 + i * FRAME_NS
                 w.write_images(i, ts, frames[src].image0, frames[src].image1)
-                rec = dict(labels[src], frame_index=i, timestamp_ns=ts)
-                w.write_json("/labels", ts, rec)
+                rec = replace(labels[src], frame_index=i, timestamp_ns=ts)
+                w.write_json("/labels", ts, rec.to_json())
             seq_id = w.sequence_id
     pmeta = {"prediction": {"sequence_id": seq_id, "model": "noisy-labels", "variant": "stereo3d"}}
     with SequenceWriter(pred_out, kind="predictions", metadata=pmeta, sequence_id=seq_id) as w:
         for i in range(n):
             src = i % len(labels)
             ts = t0 + i * FRAME_NS
-            rec = _fake_prediction(dict(labels[src], frame_index=i, timestamp_ns=ts), rng, rig)
-            w.write_json("/pred/frame", ts, rec)
+            rec = _fake_prediction(replace(labels[src], frame_index=i, timestamp_ns=ts), rng, rig)
+            w.write_json("/pred/frame", ts, rec.to_json())
 
 
 _CHILD = """
@@ -144,7 +130,7 @@ sys.path.insert(0, {root!r})
 from inspector.recording import SequenceReader
 t, c = time.perf_counter(), time.process_time()
 with SequenceReader({path!r}) as r:
-    labels = sum(1 for _ in r.json_messages("/labels"))
+    labels = sum(1 for _ in r.labels())
     n = sum(1 for _ in r.iter_frames())
 dt, dc = time.perf_counter() - t, time.process_time() - c
 print("BENCH", 0, dt, dc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)

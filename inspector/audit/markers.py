@@ -28,6 +28,7 @@ from typing import Any, Literal
 import numpy as np
 
 from inspector.errors import RecordingError
+from inspector.recording.records import FrameLabel
 
 __all__ = [
     "DEFAULT_MARKER_RADIUS_M",
@@ -105,7 +106,7 @@ def detect_blob(
 
 
 def frame_markers(
-    label: Mapping[str, Any],
+    label: FrameLabel,
     *,
     truth: Mapping[str, Any] | None,
     images: Mapping[int, np.ndarray] | None,
@@ -119,7 +120,7 @@ def frame_markers(
     """The CB markers of one frame in each camera, with their visibility.
 
     Args:
-        label: the frame's ``/labels`` record (``cams[c].markers_uv``, ``cams[c].tip_z``).
+        label: the frame's label (``cams[c].markers_uv``, ``cams[c].tip_z``).
         truth: its ``/truth/frame`` record, or None for a real capture.
         images: mono8 (H, W) full-resolution image of each camera (for ``detected``).
         focal_px: f_x of each camera, pixels of the full-resolution image.
@@ -133,7 +134,7 @@ def frame_markers(
         RecordingError: the label has no ``markers_uv``, or truth and labels disagree on the
             number of markers.
     """
-    frame = label.get("frame_index")
+    frame = label.frame_index
     if policy == "auto":
         policy = "truth" if truth is not None else "detected"
     if policy == "truth" and truth is None:
@@ -144,9 +145,9 @@ def frame_markers(
         )
     width, height = image_size
     out: list[Marker] = []
-    label_cams = label.get("cams") or []
     for c in cams:
-        if c >= len(label_cams) or "markers_uv" not in label_cams[c]:
+        cam = label.cam(c)
+        if cam is None or cam.markers_uv is None:
             raise RecordingError(
                 f"the label has no cams[{c}].markers_uv (expected the projected CB markers)",
                 path=path,
@@ -154,10 +155,9 @@ def frame_markers(
                 frame=frame,
                 field="markers_uv",
             )
-        cam = label_cams[c]
-        uvs = np.asarray(cam["markers_uv"], dtype=np.float64).reshape(-1, 2)
-        valid = cam.get("markers_valid")  # the labeller's "projects in front of the camera"
-        z = float(cam.get("tip_z") or 0.0)
+        uvs = cam.markers_uv
+        valid = cam.markers_valid  # the labeller's "projects in front of the camera"
+        z = float(cam.tip_z) if np.isfinite(cam.tip_z) else 0.0
         radius = focal_px[c] * marker_radius_m / z if z > 1e-3 else 0.0
         truth_markers = None
         if policy == "truth":
@@ -173,7 +173,7 @@ def frame_markers(
         for m, (u, v) in enumerate(uvs):
             finite = bool(np.isfinite(u) and np.isfinite(v))
             in_image = finite and -0.5 <= u < width - 0.5 and -0.5 <= v < height - 0.5
-            if valid is not None and m < len(valid):
+            if m < len(valid):
                 in_image = in_image and bool(valid[m])
             if truth_markers is not None:
                 visible = bool(truth_markers[m].get(f"visible{c}", False)) and in_image

@@ -261,7 +261,7 @@ def _audit(
         ) as writer:
             for i in chosen:
                 fr = reader.frame(i)
-                label = _one(reader, TOPIC_LABELS, fr.timestamp_ns)
+                label = reader.label_at(fr.timestamp_ns)
                 if label is None:
                     raise RecordingError(
                         "no label at this frame's timestamp",
@@ -306,7 +306,7 @@ def _audit(
                     completeness=list(res.completeness),
                     markers=markers,
                     shares=frame_shares,
-                    settings={**settings, "label_kept": bool(label.get("kept", True))},
+                    settings={**settings, "label_kept": label.kept},
                 )
                 if not all(c.ok for c in res.completeness):
                     fails += 1

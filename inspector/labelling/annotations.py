@@ -7,11 +7,14 @@ cannot project (beyond theta_max) split the edge into several polylines.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
 from inspector.geometry.transforms import se3_apply
 from inspector.recording.messages import Circle, PointSet, Polyline, Text
+from inspector.recording.records import CameraLabel
 
 from .cube import CUBE_EDGES, HAND_CUBE_TIP
 
@@ -49,17 +52,17 @@ def _runs(uv: np.ndarray, ok: np.ndarray) -> list[np.ndarray]:
 def frame_annotations(
     camera,
     T_cam_tip: np.ndarray,
-    cam_label: dict,
+    cam_label: CameraLabel,
     *,
     kept: bool,
-    reasons: list[str],
+    reasons: Sequence[str],
 ) -> dict:
     """Keyword arguments of ``SequenceWriter.write_image_annotations`` for one camera and frame.
 
     Args:
         camera: the ``FisheyeCamera``.
         T_cam_tip: (4, 4) tip pose in this camera.
-        cam_label: this camera's entry of the ``/labels`` record (``box_xyxy``, ``tip_uv``, ...).
+        cam_label: this camera's label (``box_xyxy``, ``tip_uv``, ``markers_uv``, ...).
         kept, reasons: the frame's cleaning outcome (colours the cube; reasons are written).
     """
     color = KEPT_COLOR if kept else DROPPED_COLOR
@@ -71,9 +74,9 @@ def frame_annotations(
         for e in range(len(CUBE_EDGES))
         for run in _runs(uv[e], valid[e])
     ]
-    box = cam_label.get("box_xyxy")
+    box = cam_label.box_xyxy
     if box is not None:
-        x0, y0, x1, y1 = box
+        x0, y0, x1, y1 = (float(v) for v in box)
         polylines.append(
             Polyline(
                 [[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
@@ -84,18 +87,14 @@ def frame_annotations(
         )
     circles = []
     points = []
-    tip = cam_label.get("tip_uv")
-    if cam_label.get("tip_in_image") and tip is not None and None not in tip:
+    tip = cam_label.tip_uv
+    if cam_label.tip_in_image and cam_label.has_tip:
         circles.append(Circle((float(tip[0]), float(tip[1])), 8.0, color=TIP_COLOR, thickness=2.0))
-    markers = [
-        p
-        for p, ok in zip(
-            cam_label.get("markers_uv", []), cam_label.get("markers_valid", []), strict=False
-        )
-        if ok and None not in p
-    ]
-    if markers:
-        points.append(PointSet(np.asarray(markers, dtype=np.float64), color=MARKER_COLOR, size=3.0))
+    m_uv = np.zeros((0, 2)) if cam_label.markers_uv is None else cam_label.markers_uv
+    n = min(len(m_uv), len(cam_label.markers_valid))
+    ok = cam_label.markers_valid[:n] & np.all(np.isfinite(m_uv[:n]), axis=1)
+    if ok.any():
+        points.append(PointSet(m_uv[:n][ok], color=MARKER_COLOR, size=3.0))
     texts = []
     if not kept:
         texts.append(Text((4.0, 4.0), "dropped: " + ", ".join(reasons), color=DROPPED_COLOR))

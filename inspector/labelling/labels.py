@@ -20,13 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from inspector.geometry.conventions import T_to_list
 from inspector.geometry.transforms import (
     interpolate_poses,
     q_xyzw_from_R,
     se3_inverse,
     ypr_from_R,
 )
+from inspector.recording.records import CameraLabel, FrameLabel
 
 from .cleaning import Cleaning, TrackingTimeline, clean_frames
 from .clock import ClockModel
@@ -125,57 +125,49 @@ class FrameLabels:
     def __len__(self) -> int:
         return int(self.frame_index.size)
 
-    def record(self, i: int) -> dict:
-        """The ``hmd.FrameLabel`` JSON object of frame i (recordings/README.md)."""
+    def record(self, i: int) -> FrameLabel:
+        """The ``/labels`` record of frame i (``FrameLabel.to_json`` gives its JSON)."""
         T = self.T_cam0_tip[i]
         yaw, pitch, roll = ypr_from_R(T[:3, :3])
         cams = []
         for c in self.cams:
-            box = c.boxes.xyxy[i]
-            kp_uv = _valid_uv(c.keypoints.uv[i], c.keypoints.valid[i])
-            cam = {
-                "tip_uv": kp_uv[0],
-                "tip_z": float(c.keypoints.z[i, 0]),
-                "tip_in_image": bool(c.tip_in_image[i]),
-                "cube_uv": _valid_uv(c.cube.uv[i], c.cube.valid[i]),
-                "cube_valid": [bool(b) for b in c.cube.valid[i]],
-                "box_xyxy": _floats(box) if c.boxes.valid[i] else None,
-                "box_valid": bool(c.boxes.valid[i]),
-                "box_clipped": bool(c.boxes.clipped[i]),
-                "box_outside_circle": bool(c.boxes.outside_circle[i]),
-                "keypoints_uvz": [
-                    [*kp_uv[k], float(c.keypoints.z[i, k])] for k in range(TIP_KEYPOINTS.shape[0])
-                ],
-                "markers_uv": (
-                    [] if c.markers is None else _valid_uv(c.markers.uv[i], c.markers.valid[i])
-                ),
-                "markers_valid": (
-                    [] if c.markers is None else [bool(b) for b in c.markers.valid[i]]
-                ),
-            }
-            cams.append(cam)
-        return {
-            "frame_index": int(self.frame_index[i]),
-            "timestamp_ns": int(self.timestamp_ns[i]),
-            "vicon_timestamp_ns": int(self.vicon_ns[i]),
-            "kept": bool(self.cleaning.kept[i]),
-            "reasons": list(self.cleaning.reasons[i]),
-            "T_cam0_tip": T_to_list(T),
-            "T_vicon_cam0": T_to_list(self.T_vicon_cam0[i]),
-            "q_cam0_tip_xyzw": _floats(q_xyzw_from_R(T[:3, :3])),
-            "ypr_cam0_tip_rad": [float(yaw), float(pitch), float(roll)],
-            "cams": cams,
-        }
-
-
-def _valid_uv(uv: np.ndarray, valid: np.ndarray) -> list[list[float | None]]:
-    """(P, 2) pixels to JSON; points the camera model cannot project become [null, null]."""
-    return [_floats(p) if ok else [None, None] for p, ok in zip(uv, valid, strict=True)]
-
-
-def _floats(a: np.ndarray) -> list[float | None]:
-    """Floats for JSON; NaN (a point the camera model cannot project) becomes null."""
-    return [float(v) if np.isfinite(v) else None for v in np.asarray(a, dtype=np.float64)]
+            kp_uv = np.where(c.keypoints.valid[i][:, None], c.keypoints.uv[i], np.nan)
+            markers = (
+                (np.zeros((0, 2)), np.zeros(0, dtype=bool))
+                if c.markers is None
+                else (
+                    np.where(c.markers.valid[i][:, None], c.markers.uv[i], np.nan),
+                    c.markers.valid[i].astype(bool),
+                )
+            )
+            cams.append(
+                CameraLabel(
+                    tip_uv=kp_uv[0],
+                    tip_z=float(c.keypoints.z[i, 0]),
+                    tip_in_image=bool(c.tip_in_image[i]),
+                    cube_uv=np.where(c.cube.valid[i][:, None], c.cube.uv[i], np.nan),
+                    cube_valid=c.cube.valid[i].astype(bool),
+                    box_xyxy=c.boxes.xyxy[i].astype(np.float64) if c.boxes.valid[i] else None,
+                    box_valid=bool(c.boxes.valid[i]),
+                    box_clipped=bool(c.boxes.clipped[i]),
+                    box_outside_circle=bool(c.boxes.outside_circle[i]),
+                    keypoints_uvz=np.concatenate([kp_uv, c.keypoints.z[i][:, None]], axis=1),
+                    markers_uv=markers[0],
+                    markers_valid=markers[1],
+                )
+            )
+        return FrameLabel(
+            frame_index=int(self.frame_index[i]),
+            timestamp_ns=int(self.timestamp_ns[i]),
+            vicon_timestamp_ns=int(self.vicon_ns[i]),
+            kept=bool(self.cleaning.kept[i]),
+            reasons=tuple(self.cleaning.reasons[i]),
+            T_cam0_tip=T,
+            T_vicon_cam0=self.T_vicon_cam0[i],
+            q_cam0_tip_xyzw=q_xyzw_from_R(T[:3, :3]),
+            ypr_cam0_tip_rad=np.array([yaw, pitch, roll], dtype=np.float64),
+            cams=tuple(cams),
+        )
 
 
 def _camera_labels(camera, T_cam_tip: FloatArray, markers_tip: FloatArray | None) -> CameraLabels:

@@ -256,9 +256,9 @@ def _write(
         for i in range(n):
             rec = labels.record(i)
             ts = int(labels.timestamp_ns[i])
-            w.write_json(s.TOPIC_LABELS, ts, rec)
+            w.write_json(s.TOPIC_LABELS, ts, rec.to_json())
             T0 = labels.T_cam0_tip[i]
-            kept = rec["kept"]
+            kept = rec.kept
             for cam, topic, T in (
                 (rig.cam0, s.TOPIC_CAM0_ANNOTATIONS, T0),
                 (rig.cam1, s.TOPIC_CAM1_ANNOTATIONS, T_cam1_cam0 @ T0),
@@ -267,7 +267,7 @@ def _write(
                 w.write_image_annotations(
                     topic,
                     ts,
-                    **frame_annotations(cam, T, rec["cams"][k], kept=kept, reasons=rec["reasons"]),
+                    **frame_annotations(cam, T, rec.cams[k], kept=kept, reasons=rec.reasons),
                 )
             w.write_transforms(
                 s.TOPIC_TF, ts, [("vicon", "cam0", labels.T_vicon_cam0[i]), ("cam0", "tip", T0)]

@@ -19,7 +19,7 @@ float per frame per histogram.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from inspector.errors import RecordingError
 from inspector.geometry.transforms import se3_apply, ypr_from_R
+from inspector.recording.records import FrameLabel
 
 from .cleaning import REASONS
 from .cube import CUBE_EDGES, HAND_CUBE_TIP
@@ -85,46 +86,38 @@ class DatasetStats:
         if self.heatmaps is None:
             self.heatmaps = np.zeros((2, self.height, self.width), dtype=np.uint32)
 
-    def add(
-        self, record: Mapping[str, Any], cameras: tuple | None = None, T_cam1_cam0=None
-    ) -> None:
+    def add(self, record: FrameLabel, cameras: tuple | None = None, T_cam1_cam0=None) -> None:
         """Adds one ``/labels`` record.
 
         Args:
-            record: an ``hmd.FrameLabel`` dict.
+            record: the frame's label.
             cameras: (cam0, cam1) ``FisheyeCamera`` to fill the cube hull with the sampled edges;
                 None: the hull of the 8 projected corners stored in the record.
             T_cam1_cam0: (4, 4) with ``cameras``.
         """
         self.counts["total"] += 1
-        reasons = record.get("reasons", [])
-        for r in reasons:
+        for r in record.reasons:
             if r in self.counts:
                 self.counts[r] += 1
-        if not record.get("kept", not reasons):
+        if not record.kept:
             self.counts["dropped"] += 1
             return
         self.counts["kept"] += 1
-        T = np.asarray(record["T_cam0_tip"], dtype=np.float64).reshape(4, 4)
+        T = record.T_cam0_tip
         x, y, z = T[:3, 3]
         yaw, pitch, roll = _ypr_deg(T)
         for k, v in (("x", x), ("y", y), ("z", z), ("yaw", yaw), ("pitch", pitch), ("roll", roll)):
             self.values[k].append(float(v))
-        cam0 = record["cams"][0]
-        box = cam0.get("box_xyxy")
-        if box is not None and None not in box:
+        box = record.cams[0].box_xyxy
+        if box is not None:
             self.values["box_width"].append(float(box[2] - box[0]))
             self.values["box_height"].append(float(box[3] - box[1]))
-        for k, cam in enumerate(record["cams"][:2]):
+        for k, cam in enumerate(record.cams[:2]):
             if cameras is not None:
                 Tk = T if k == 0 else T_cam1_cam0 @ T
                 uv, ok = cameras[k].project(se3_apply(Tk, _CUBE_SURFACE_TIP))
             else:
-                uv = np.array(
-                    [[np.nan, np.nan] if p is None or None in p else p for p in cam["cube_uv"]],
-                    dtype=np.float64,
-                )
-                ok = np.asarray(cam.get("cube_valid", [True] * 8), dtype=bool)
+                uv, ok = cam.cube_uv, cam.cube_valid
             ok = ok & np.all(np.isfinite(uv), axis=1)
             if ok.sum() < 3:
                 continue
@@ -147,7 +140,7 @@ class DatasetStats:
                 path=reader.path,
             )
         cams = (rig.cam0, rig.cam1) if use_camera_model else None
-        for _, rec in reader.json_messages("/labels"):
+        for rec in reader.labels():
             self.add(rec, cams, rig.T_cam1_cam0)
         self.sequences.append(reader.sequence_id)
 

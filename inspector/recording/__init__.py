@@ -19,6 +19,10 @@ from .reader import Frame as Frame
 from .reader import FrameNotFoundError as FrameNotFoundError
 from .reader import SequenceReader as SequenceReader
 from .reader import TopicInfo as TopicInfo
+from .records import CameraLabel as CameraLabel
+from .records import Detection as Detection
+from .records import FrameLabel as FrameLabel
+from .records import PredictionFrame as PredictionFrame
 from .recover import RecoveryReport as RecoveryReport
 from .recover import recover as recover
 from .registry import JsonSchema as JsonSchema

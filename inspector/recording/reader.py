@@ -32,6 +32,7 @@ from . import messages as m
 from . import schema as s
 from .mcapfile import McapFile, MessageLocations, RawMessage
 from .metadata import decode_record
+from .records import FrameLabel, PredictionFrame
 
 __all__ = ["Frame", "FrameNotFoundError", "SequenceReader", "TopicInfo"]
 
@@ -533,6 +534,47 @@ class SequenceReader:
                     topic=topic,
                 )
             yield raw.log_time, obj
+
+    def labels(
+        self, *, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[FrameLabel]:
+        """The ``/labels`` records in time order, optionally in [start_ns, end_ns), validated.
+
+        Raises:
+            RecordingError: no ``/labels`` topic (not a labelled sequence), or a malformed or
+                non-finite record (naming the frame and field).
+        """
+        if not self.has_topic(s.TOPIC_LABELS):
+            raise RecordingError(
+                f"this {self.kind} recording has no labels (run `inspector label` on it)",
+                path=self.path,
+                topic=s.TOPIC_LABELS,
+            )
+        for _ts, obj in self.json_messages(s.TOPIC_LABELS, start_ns=start_ns, end_ns=end_ns):
+            yield FrameLabel.from_json(obj, path=self.path, topic=s.TOPIC_LABELS)
+
+    def label_at(self, timestamp_ns: int) -> FrameLabel | None:
+        """The label of the frame at ``timestamp_ns`` exactly, or None (random access)."""
+        if not self.has_topic(s.TOPIC_LABELS):
+            return None
+        return next(self.labels(start_ns=int(timestamp_ns), end_ns=int(timestamp_ns) + 1), None)
+
+    def predictions(
+        self, *, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[PredictionFrame]:
+        """The ``/pred/frame`` records of a predictions file in time order, validated.
+
+        Raises:
+            RecordingError: no ``/pred/frame`` topic, or a malformed or non-finite record.
+        """
+        topic = s.TOPIC_PRED_FRAME
+        for ts, obj in self.json_messages(topic, start_ns=start_ns, end_ns=end_ns):
+            yield PredictionFrame.from_json(obj, timestamp_ns=ts, path=self.path, topic=topic)
+
+    def prediction_at(self, timestamp_ns: int) -> PredictionFrame | None:
+        """The prediction of the frame at ``timestamp_ns`` exactly, or None."""
+        ts = int(timestamp_ns)
+        return next(self.predictions(start_ns=ts, end_ns=ts + 1), None)
 
     def images(self, topic: str) -> Iterator[tuple[int, np.ndarray]]:
         """(timestamp_ns, (H, W) uint8) of an image topic (Compressed- or RawImage), in order."""

@@ -8,9 +8,7 @@ rerun or viser.
 
 from __future__ import annotations
 
-from .inputs import Detection as Detection
 from .inputs import FrameInput as FrameInput
-from .inputs import Prediction as Prediction
 from .inputs import PredictionSource as PredictionSource
 from .inputs import SequenceInfo as SequenceInfo
 from .overlays import HAND_CUBE_CORNERS_TIP as HAND_CUBE_CORNERS_TIP

@@ -8,18 +8,17 @@ cleaning state). Pure numpy: no viewer, no file.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from inspector.geometry.conventions import T_from_list
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import R_from_q_xyzw, rotation_angle, se3, se3_apply
+from inspector.recording.records import Detection, FrameLabel, PredictionFrame
 
-from .inputs import Detection, FrameInput, Prediction, PredictionSource
+from .inputs import FrameInput, PredictionSource
 from .overlays import CubeOverlay, hand_cube_overlay, unproject_uvz
 from .style import GT_STYLE, LayerStyle, prediction_style
 
@@ -172,60 +171,40 @@ class FrameScene:
         return None if self.T_cam0_tip is None else self.T_cam0_tip[:3, 3].copy()
 
 
-def label_state(label: Mapping[str, Any] | None) -> str:
-    """The cleaning state of a ``/labels`` record (``LABEL_STATES``; the first reason wins)."""
+def label_state(label: FrameLabel | None) -> str:
+    """The cleaning state of a label (``LABEL_STATES``; the first reason wins)."""
     if label is None:
         return "unlabelled"
-    if label.get("kept", False):
+    if label.kept:
         return "kept"
-    reasons = set(label.get("reasons") or ())
+    reasons = set(label.reasons)
     for state in LABEL_STATES[:3]:
         if state in reasons:
             return state
     return "out_of_range" if not reasons else sorted(reasons)[0]
 
 
-def _maybe_T(value: Any, name: str) -> FloatArray | None:
-    if value is None:
-        return None
-    try:
-        return T_from_list(value, name=name)
-    except ValueError:
-        return None
-
-
-def _arr(value: Any, shape: tuple[int, ...]) -> FloatArray | None:
-    if value is None:
-        return None
-    a = np.asarray(value, dtype=np.float64)
-    if a.shape != shape or not np.all(np.isfinite(a)):
-        return None
-    return a
+def _finite(a: FloatArray | None) -> FloatArray | None:
+    return a if a is not None and np.all(np.isfinite(a)) else None
 
 
 def _gt_overlays(
-    label: Mapping[str, Any], rig: StereoRig, T_cam0_tip: FloatArray | None, samples: int
+    label: FrameLabel, rig: StereoRig, cube: bool, samples: int
 ) -> tuple[Overlay2D, Overlay2D]:
-    cams = list(label.get("cams") or [])
     out = []
     for i, camera in enumerate((rig.cam0, rig.cam1)):
-        c: Mapping[str, Any] = cams[i] if i < len(cams) else {}
-        cube = None
-        if T_cam0_tip is not None:
-            T_cam_tip = T_cam0_tip if i == 0 else rig.T_cam1_cam0 @ T_cam0_tip
-            cube = hand_cube_overlay(camera, T_cam_tip, samples_per_edge=samples)
-        kp = c.get("keypoints_uvz")
-        kp_uv = None
-        if kp:
-            kp_arr = np.asarray(kp, dtype=np.float64)
-            if kp_arr.ndim == 2 and kp_arr.shape[1] >= 2:
-                kp_uv = kp_arr[:, :2]
+        c = label.cams[i]
+        overlay = None
+        if cube:
+            T_cam_tip = label.T_cam_tip(i, rig.T_cam1_cam0)
+            overlay = hand_cube_overlay(camera, T_cam_tip, samples_per_edge=samples)
+        kp_uv = c.keypoints_uvz[:, :2] if len(c.keypoints_uvz) else None
         out.append(
             Overlay2D(
                 GT_STYLE,
-                cube=cube,
-                box_xyxy=_arr(c.get("box_xyxy"), (4,)),
-                tip_uv=_arr(c.get("tip_uv"), (2,)),
+                cube=overlay,
+                box_xyxy=c.box_xyxy,
+                tip_uv=_finite(c.tip_uv),
                 keypoints_uv=kp_uv,
             )
         )
@@ -236,15 +215,21 @@ def _empty_debug() -> DebugOverlay2D:
     return DebugOverlay2D(np.zeros((0, 4)), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 4)))
 
 
-def _debug(pred: Prediction, cam: int) -> DebugOverlay2D:
+def _box(d: Detection, cam: int) -> FloatArray | None:
+    """The detection's box in camera ``cam`` (the model regresses boxes in cam0 only)."""
+    return d.box_xyxy if cam == 0 else None
+
+
+def _debug(pred: PredictionFrame, cam: int, matched: FloatArray | None) -> DebugOverlay2D:
     boxes, scores, tips = [], [], []
     for d in pred.detections:
-        if cam not in d.boxes_xyxy:
+        box = _box(d, cam)
+        if box is None:
             continue
-        boxes.append(d.boxes_xyxy[cam])
+        boxes.append(box)
         scores.append(d.score)
         tips.append(d.tip_uv.get(cam, np.full(2, np.nan)))
-    anchors = pred.matched_anchors_xyxy.get(cam)
+    anchors = matched if cam == 0 else None
     return DebugOverlay2D(
         np.asarray(boxes, dtype=np.float64).reshape(-1, 4),
         np.asarray(scores, dtype=np.float64),
@@ -259,7 +244,7 @@ def _pred_overlay(d: Detection | None, style: LayerStyle, cam: int) -> Overlay2D
     kp = d.keypoints_uvz.get(cam)
     return Overlay2D(
         style,
-        box_xyxy=d.boxes_xyxy.get(cam),
+        box_xyxy=_box(d, cam),
         tip_uv=d.tip_uv.get(cam),
         keypoints_uv=None if kp is None else np.asarray(kp)[:, :2],
         score=d.score,
@@ -283,16 +268,15 @@ def _metrics(
     d: Detection | None,
     tip_cam0: FloatArray | None,
     R_pred: FloatArray | None,
-    label: Mapping[str, Any] | None,
+    label: FrameLabel | None,
     T_cam0_tip: FloatArray | None,
     rig: StereoRig,
 ) -> PredictionMetrics:
     if d is None:
         return PredictionMetrics()
-    cams = list((label or {}).get("cams") or [])
     uv_err = []
     for cam in (0, 1):
-        gt_uv = _arr(cams[cam].get("tip_uv"), (2,)) if cam < len(cams) else None
+        gt_uv = _finite(label.cams[cam].tip_uv) if label is not None else None
         pred_uv = d.tip_uv.get(cam)
         uv_err.append(
             float(np.linalg.norm(pred_uv - gt_uv))
@@ -344,10 +328,11 @@ def build_frame_scene(
         The frame's scene.
     """
     label = frame.label
-    T_cam0_tip = _maybe_T(label.get("T_cam0_tip"), "T_cam0_tip") if label else None
-    T_vicon_cam0 = _maybe_T(label.get("T_vicon_cam0"), "T_vicon_cam0") if label else None
-    gt = _gt_overlays(label, rig, T_cam0_tip if cube else None, samples_per_edge) if label else None
+    T_cam0_tip = label.T_cam0_tip if label is not None else None
+    T_vicon_cam0 = label.T_vicon_cam0 if label is not None else None
+    gt = _gt_overlays(label, rig, cube, samples_per_edge) if label is not None else None
     preds = []
+    matched = list(frame.matched_anchors_xyxy)
     for i, (source, pred) in enumerate(zip(sources, frame.predictions, strict=False)):
         style = prediction_style(i, source.name)
         if pred is None:
@@ -355,14 +340,19 @@ def build_frame_scene(
         d = pred.best
         tip = predicted_tip(d, rig) if d is not None else None
         R_pred = None
-        if d is not None and d.q_xyzw is not None:
-            R_pred = R_from_q_xyzw(d.q_xyzw)
+        if d is not None and d.q_cam0_tip_xyzw is not None:
+            R_pred = R_from_q_xyzw(d.q_cam0_tip_xyzw)
+        anchors = matched[i] if i < len(matched) else None
         preds.append(
             PredictionScene(
                 source=source,
                 style=style,
                 overlays=(_pred_overlay(d, style, 0), _pred_overlay(d, style, 1)),
-                debug=(_debug(pred, 0), _debug(pred, 1)) if d else (_empty_debug(), _empty_debug()),
+                debug=(
+                    (_debug(pred, 0, anchors), _debug(pred, 1, anchors))
+                    if d
+                    else (_empty_debug(), _empty_debug())
+                ),
                 tip_cam0=tip,
                 R_cam0_tip=R_pred,
                 metrics=_metrics(d, tip, R_pred, label, T_cam0_tip, rig),

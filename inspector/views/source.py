@@ -11,19 +11,18 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from inspector.errors import InputError, RecordingError
+from inspector.errors import InputError
 from inspector.geometry.conventions import T_from_list
 from inspector.geometry.rig import StereoRig
 from inspector.recording import schema as s
+from inspector.recording.records import FrameLabel, PredictionFrame
 
-from .inputs import FrameInput, Prediction, PredictionSource, SequenceInfo
-from .predictions import prediction_from_record
+from .inputs import FrameInput, PredictionSource, SequenceInfo
 
 __all__ = ["SequenceSource", "parse_frame_range"]
 
@@ -56,9 +55,14 @@ class _Reader(Protocol):  # the part of SequenceReader used here
         self, start: int = 0, stop: int | None = None, step: int = 1
     ) -> Iterator[tuple[int, int, bytes, bytes]]: ...
     def image_storage(self, topic: str = ...) -> str: ...
-    def json_messages(
-        self, topic: str, *, start_ns: int | None = None, end_ns: int | None = None
-    ) -> Iterator[tuple[int, dict[str, Any]]]: ...
+    def labels(
+        self, *, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[FrameLabel]: ...
+    def label_at(self, timestamp_ns: int) -> FrameLabel | None: ...
+    def predictions(
+        self, *, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[PredictionFrame]: ...
+    def prediction_at(self, timestamp_ns: int) -> PredictionFrame | None: ...
 
 
 def parse_frame_range(text: str | None, num_frames: int) -> tuple[int, int]:
@@ -122,7 +126,7 @@ class SequenceSource:
         predictions: readers of ``predictions`` files for that sequence.
         anchor_matchers: per prediction file, a callable mapping the labelled cam0 box (4,) to
             the (M, 4) default boxes the model's matcher assigns to it (``AnchorMatcher``), or
-            None; fills ``Prediction.matched_anchors_xyxy`` for the debugging layer.
+            None; fills ``FrameInput.matched_anchors_xyxy`` for the debugging layer.
 
     Raises:
         InputError: a prediction file is of another kind, belongs to another sequence, or its
@@ -225,9 +229,6 @@ class SequenceSource:
             extra=extra,
         )
 
-    def _records(self, reader: _Reader, topic: str, start_ns: int) -> Iterator[tuple[int, dict]]:
-        return reader.json_messages(topic, start_ns=start_ns)
-
     def frames(
         self,
         start: int = 0,
@@ -252,20 +253,20 @@ class SequenceSource:
         if len(idx) == 0:
             return
         t_start = int(self.timestamps_ns[idx[0]])
-        streams: list[Iterator[tuple[int, dict]] | None] = []
-        streams.append(
-            self._records(self.sequence, s.TOPIC_LABELS, t_start) if self.has_labels else None
-        )
+        streams: list[Iterator[FrameLabel | PredictionFrame] | None] = []
+        streams.append(self.sequence.labels(start_ns=t_start) if self.has_labels else None)
         for p in self.preds:
-            streams.append(self._records(p, s.TOPIC_PRED_FRAME, t_start))
-        heads: list[tuple[int, dict] | None] = [next(it, None) if it else None for it in streams]
+            streams.append(p.predictions(start_ns=t_start))
+        heads: list[FrameLabel | PredictionFrame | None] = [
+            next(it, None) if it else None for it in streams
+        ]
 
-        def take(k: int, ts: int) -> dict | None:
+        def take(k: int, ts: int) -> Any:
             it = streams[k]
-            while heads[k] is not None and heads[k][0] < ts:  # type: ignore[index]
-                heads[k] = next(it, None) if it else None
             head = heads[k]
-            return head[1] if head is not None and head[0] == ts else None
+            while head is not None and head.timestamp_ns < ts:
+                head = heads[k] = next(it, None) if it else None
+            return head if head is not None and head.timestamp_ns == ts else None
 
         frames: Iterator[Any]
         if images and encoded and self.sequence.image_storage() != "raw":
@@ -280,72 +281,39 @@ class SequenceSource:
         for fr in frames:
             ts = int(fr.timestamp_ns)
             label = take(0, ts) if self.has_labels else None
-            preds = [
-                self._prediction(take(k + 1, ts), k, fr.index, ts, label)
-                for k in range(len(self.preds))
-            ]
+            preds = [take(k + 1, ts) for k in range(len(self.preds))]
             yield self._frame_input(fr, label, preds)
 
     def frame(self, i: int) -> FrameInput:
         """Frame ``i`` with its label and predictions (random access)."""
         fr = self.sequence.frame(i)
         ts = int(fr.timestamp_ns)
-        label = None
-        if self.has_labels:
-            label = next(
-                (
-                    r
-                    for _, r in self.sequence.json_messages(
-                        s.TOPIC_LABELS, start_ns=ts, end_ns=ts + 1
-                    )
-                ),
-                None,
-            )
-        preds = []
-        for k, p in enumerate(self.preds):
-            rec = next(
-                (r for _, r in p.json_messages(s.TOPIC_PRED_FRAME, start_ns=ts, end_ns=ts + 1)),
-                None,
-            )
-            preds.append(self._prediction(rec, k, fr.index, ts, label))
+        label = self.sequence.label_at(ts) if self.has_labels else None
+        preds = [p.prediction_at(ts) for p in self.preds]
         return self._frame_input(fr, label, preds)
 
-    def _prediction(
-        self, record: dict | None, k: int, index: int, ts: int, label: dict | None
-    ) -> Prediction | None:
-        if record is None:
-            return None
-        try:
-            pred = prediction_from_record(record, timestamp_ns=ts)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise RecordingError(
-                f"prediction record is malformed: {exc}",
-                path=self.preds[k].path,
-                topic=s.TOPIC_PRED_FRAME,
-                frame=index,
-            ) from None
+    def _matched_anchors(self, k: int, label: FrameLabel | None) -> np.ndarray | None:
+        """The default boxes prediction source ``k``'s matcher assigns to the labelled box."""
         matcher = self.anchor_matchers[k]
-        if matcher is not None and label is not None and not pred.matched_anchors_xyxy:
-            cams = label.get("cams") or []
-            box = cams[0].get("box_xyxy") if cams else None
-            if box is not None and np.all(np.isfinite(np.asarray(box, dtype=np.float64))):
-                pred = replace(pred, matched_anchors_xyxy={0: matcher(np.asarray(box, np.float64))})
-        return pred
+        if matcher is None or label is None:
+            return None
+        box = label.cams[0].box_xyxy
+        return None if box is None else matcher(box)
 
     def _frame_input(
-        self, fr: Any, label: dict | None, preds: list[Prediction | None]
+        self, fr: Any, label: FrameLabel | None, preds: list[PredictionFrame | None]
     ) -> FrameInput:
         T_vh = None
         if label is not None and self.T_headset_cam0 is not None:
-            T_vc = _T_or_none(label.get("T_vicon_cam0"), "T_vicon_cam0")
-            if T_vc is not None:
-                T_vh = T_vc @ np.linalg.inv(self.T_headset_cam0)
+            if label.T_vicon_cam0 is not None:
+                T_vh = label.T_vicon_cam0 @ np.linalg.inv(self.T_headset_cam0)
         return FrameInput(
             index=int(fr.index),
             timestamp_ns=int(fr.timestamp_ns),
             images=(fr.image0, fr.image1),
             label=label,
             predictions=preds,
+            matched_anchors_xyxy=[self._matched_anchors(k, label) for k in range(len(preds))],
             T_vicon_headset=T_vh,
             T_headset_cam0=self.T_headset_cam0,
             encoded=getattr(fr, "encoded", None),

@@ -5,16 +5,28 @@ import pytest
 
 from inspector.audit.markers import detect_blob, frame_markers
 from inspector.errors import RecordingError
+from inspector.recording.records import FrameLabel
 
 
-def _label(uvs0, uvs1, z=0.5):
-    return {
-        "frame_index": 7,
-        "cams": [
-            {"markers_uv": uvs0, "tip_z": z, "markers_valid": [True] * len(uvs0)},
-            {"markers_uv": uvs1, "tip_z": z},
-        ],
-    }
+def _label(uvs0, uvs1, z=0.5, *, frame_index=7):
+    cams = [
+        {"markers_uv": uvs0, "tip_z": z, "markers_valid": [True] * len(uvs0)},
+        {"markers_uv": uvs1, "tip_z": z},
+    ]
+    return _record(frame_index, cams)
+
+
+def _record(frame_index, cams):
+    return FrameLabel.from_json(
+        {
+            "frame_index": frame_index,
+            "timestamp_ns": 0,
+            "kept": True,
+            "reasons": [],
+            "T_cam0_tip": np.eye(4).reshape(16).tolist(),
+            "cams": cams,
+        }
+    )
 
 
 def test_truth_visibility_and_projected_radius():
@@ -67,7 +79,7 @@ def test_detected_visibility_from_bright_blobs():
 def test_bad_labels():
     with pytest.raises(RecordingError, match="markers_uv"):
         frame_markers(
-            {"frame_index": 3, "cams": [{}]},
+            _record(3, [{}, {}]),
             truth=None,
             images=None,
             focal_px=[1, 1],

@@ -75,7 +75,7 @@ def test_compute_labels_interpolates_at_clock_mapped_times():
     assert np.allclose(
         labels.cams[0].boxes.xyxy_unclipped[:, 0], uv0[..., 0].min(axis=1), atol=0.05
     )
-    rec = labels.record(10)
+    rec = labels.record(10).to_json()
     assert rec["frame_index"] == 10 and rec["timestamp_ns"] == int(frames_ns[10])
     assert rec["kept"] and rec["reasons"] == []
     assert len(rec["cams"]) == 2 and len(rec["cams"][1]["cube_uv"]) == 8

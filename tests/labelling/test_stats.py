@@ -11,6 +11,7 @@ from inspector.geometry import default_rig
 from inspector.geometry.conventions import T_to_list
 from inspector.geometry.transforms import R_from_ypr, se3
 from inspector.labelling.stats import HISTOGRAM_BINS, DatasetStats, write_figures
+from inspector.recording.records import FrameLabel
 from inspector.views.stats_rerun import save_stats_rrd
 
 
@@ -20,7 +21,8 @@ def _record(T, box, *, kept=True, reasons=(), cube_uv=None):
         "cube_uv": cube_uv or [[0, 0]] * 8,
         "cube_valid": [cube_uv is not None] * 8,
     }
-    return {"kept": kept, "reasons": list(reasons), "T_cam0_tip": T_to_list(T), "cams": [cam, cam]}
+    rec = {"kept": kept, "reasons": list(reasons), "T_cam0_tip": T_to_list(T), "cams": [cam, cam]}
+    return FrameLabel.from_json({"frame_index": 0, "timestamp_ns": 0, **rec})
 
 
 def test_histograms_of_a_known_distribution():

@@ -15,6 +15,7 @@ from inspector.geometry.rig import StereoRig, default_rig
 from inspector.geometry.transforms import R_from_ypr, se3, se3_apply
 from inspector.labelling.cube import HAND_CUBE_TIP, boxes_from_corners, project_points
 from inspector.recording import SequenceWriter
+from model.anchors import AnchorConfig
 
 FRAME_NS = 33_333_333
 T0_NS = 5_000_000_000
@@ -118,7 +119,6 @@ def prediction_record(i: int, rig: StereoRig, rng: np.random.Generator) -> dict:
         "frame_index": i,
         "timestamp_ns": T0_NS + i * FRAME_NS,
         "detections": dets,
-        "matched_anchors_xyxy": [[float(v) + rng.normal() for v in dets[0]["box_xyxy"]]],
     }
 
 
@@ -143,6 +143,10 @@ def write_sequence(
             "model": "ssd-test",
             "variant": "stereo3d",
             "checkpoint_sha256": "0" * 64,
+            # What `inspector predict` writes: the view rebuilds the default boxes from these
+            # and draws the ones the matcher assigns to the labelled box.
+            "input_size": [240, 320],
+            "anchors": AnchorConfig().to_dict(),
         }
     }
     with SequenceWriter(pred, kind="predictions", metadata=meta, sequence_id=seq_id) as w:
