@@ -46,6 +46,10 @@ class InputError(InspectorError):
     """A command-line argument or input path is unusable (missing file, bad range, bad value)."""
 
 
+class OutputError(InspectorError):
+    """An output cannot be written (disk full, read-only file system, permission denied)."""
+
+
 class RecordingError(InspectorError):
     """A recording is unreadable or violates the format in recordings/README.md."""
 
