@@ -1,4 +1,5 @@
-"""Geometry: rigid transforms, fisheye and pinhole cameras, the stereo rig, rectification.
+"""Geometry: rigid transforms, fisheye (Kannala-Brandt, Fisheye624) and pinhole cameras behind one
+camera interface (``CameraModel``), the stereo rig, rectification.
 
 No I/O and no viewer imports. Library conventions (quaternion order, wire formats) are converted
 only in ``inspector.geometry.conventions``.
@@ -9,7 +10,10 @@ from __future__ import annotations
 from .camera import CameraModelError as CameraModelError
 from .camera import FisheyeCamera as FisheyeCamera
 from .camera import PinholeCamera as PinholeCamera
-from .camera import camera_from_dict as camera_from_dict
+from .camera_model import FISHEYE_MODELS as FISHEYE_MODELS
+from .camera_model import CameraModel as CameraModel
+from .camera_model import camera_from_dict as camera_from_dict
+from .camera_model import fisheye_from_dict as fisheye_from_dict
 from .conventions import T_from_foxglove_pose as T_from_foxglove_pose
 from .conventions import T_from_list as T_from_list
 from .conventions import T_from_rerun as T_from_rerun
@@ -22,6 +26,8 @@ from .conventions import q_wxyz_from_q_xyzw as q_wxyz_from_q_xyzw
 from .conventions import q_xyzw_from_q_wxyz as q_xyzw_from_q_wxyz
 from .conventions import rerun_from_T as rerun_from_T
 from .conventions import viser_from_T as viser_from_T
+from .fisheye624 import Fisheye624Camera as Fisheye624Camera
+from .fisheye624 import default_theta_max as default_theta_max
 from .rectify import PinholeRemap as PinholeRemap
 from .rectify import StereoRectification as StereoRectification
 from .rectify import pinhole_view as pinhole_view

@@ -30,13 +30,27 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from inspector.errors import InspectorError
+from ._camera_common import (
+    CameraModelError,
+    FisheyeBase,
+    check_common,
+    check_theta_max,
+    get_number,
+    get_numbers,
+    getstate,
+    in_image_bounds,
+    normalise_intrinsics,
+    pixel_grid,
+    pixels_array,
+    points_array,
+    scale_intrinsics,
+    setstate,
+)
 
 __all__ = [
     "CameraModelError",
     "FisheyeCamera",
     "PinholeCamera",
-    "camera_from_dict",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -47,100 +61,10 @@ _NEWTON_STEP_TOL = 1e-7
 _TABLE_SIZE = 4096
 
 
-class CameraModelError(InspectorError, ValueError):
-    """A camera description (a calibration dict or constructor arguments) is unusable.
-
-    ``field`` names the offending entry (``"fx"``, ``"k"``, ``"cam1.theta_max"``...). The
-    recording layer re-raises it with the file and topic it came from.
-    """
-
-
-def _points(points: ArrayLike) -> FloatArray:
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim < 1 or p.shape[-1] != 3:
-        raise ValueError(f"points: expected shape (..., 3), got {p.shape}")
-    return p
-
-
-def _pixels(uv: ArrayLike) -> FloatArray:
-    q = np.asarray(uv, dtype=np.float64)
-    if q.ndim < 1 or q.shape[-1] != 2:
-        raise ValueError(f"uv: expected shape (..., 2), got {q.shape}")
-    return q
-
-
-def _is_number(value: Any) -> bool:
-    return not isinstance(value, bool) and isinstance(value, int | float | np.integer | np.floating)
-
-
-def _get(d: Mapping[str, Any], key: str, prefix: str, kind: type) -> Any:
-    """Fetches ``d[key]`` as ``kind`` (int or float), raising CameraModelError naming the field."""
-    name = f"{prefix}{key}"
-    if not isinstance(d, Mapping):
-        raise CameraModelError(f"expected a mapping, got {type(d).__name__}", field=prefix or None)
-    if key not in d:
-        raise CameraModelError("missing field in camera description", field=name)
-    value = d[key]
-    if not _is_number(value):
-        raise CameraModelError(f"expected a number, got {value!r}", field=name)
-    if kind is int:
-        if float(value) != int(value):
-            raise CameraModelError(f"expected an integer, got {value!r}", field=name)
-        return int(value)
-    return float(value)
-
-
-def _check_common(
-    width: int, height: int, fx: float, fy: float, cx: float, cy: float, prefix: str
-) -> None:
-    for name, value in (("width", width), ("height", height)):
-        if value <= 0:
-            raise CameraModelError(f"must be a positive integer, got {value}", field=prefix + name)
-    for name, value in (("fx", fx), ("fy", fy)):
-        if not np.isfinite(value) or value <= 0:
-            raise CameraModelError(
-                f"focal length must be finite and > 0, got {value}", field=prefix + name
-            )
-    for name, value in (("cx", cx), ("cy", cy)):
-        if not np.isfinite(value):
-            raise CameraModelError(
-                f"principal point must be finite, got {value}", field=prefix + name
-            )
-
-
-_DERIVED = ("_cache", "theta_limit", "theta_d_max", "_inverse_table")
-
-
-def _getstate(obj: Any) -> dict[str, Any]:
-    """Pickle state without cached derived arrays (a ray table is 7 MB); rebuilt on demand."""
-    return {k: v for k, v in obj.__dict__.items() if k not in _DERIVED}
-
-
-def _setstate(obj: Any, state: dict[str, Any]) -> None:
-    obj.__dict__.update(state)
-    obj.__dict__["_cache"] = {}
-
-
-def _pixel_grid(width: int, height: int) -> FloatArray:
-    """(H, W, 2) float64 pixel-centre coordinates (u, v)."""
-    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    return np.stack([u, v], axis=-1)
-
-
-def _scale_intrinsics(
-    width: int, height: int, fx: float, fy: float, cx: float, cy: float, new_w: int, new_h: int
-) -> tuple[float, float, float, float]:
-    """Intrinsics for the same optics sampled on a new_w x new_h grid (pixel-centre convention)."""
-    if new_w <= 0 or new_h <= 0:
-        raise ValueError(f"scaled size must be positive, got {new_w}x{new_h}")
-    sx, sy = new_w / width, new_h / height
-    return fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
-
-
 @dataclass(frozen=True)
-class FisheyeCamera:
+class FisheyeCamera(FisheyeBase):
     """Kannala–Brandt fisheye camera (OpenCV ``cv2.fisheye`` layout; module docstring has the
-    equations).
+    equations). Implements ``camera_model.CameraModel``.
 
     Attributes:
         width, height: image size, pixels.
@@ -161,20 +85,18 @@ class FisheyeCamera:
     theta_max: float
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
+    #: The ``model`` name of ``to_dict`` and of the recording's calibration record.
+    model = "kannala_brandt"
+
     def __post_init__(self) -> None:
-        _check_common(self.width, self.height, self.fx, self.fy, self.cx, self.cy, "")
+        check_common(self.width, self.height, self.fx, self.fy, self.cx, self.cy, "")
         k = tuple(float(v) for v in np.asarray(self.k, dtype=np.float64).reshape(-1))
         if len(k) not in (4, 6):
             raise CameraModelError(f"expected 4 or 6 coefficients, got {len(k)}", field="k")
         if not all(np.isfinite(k)):
             raise CameraModelError(f"coefficients must be finite, got {k}", field="k")
-        tm = float(self.theta_max)
-        if not (0.0 < tm <= np.pi):
-            raise CameraModelError(f"must be in (0, pi] radians, got {tm}", field="theta_max")
-        for name in ("fx", "fy", "cx", "cy"):
-            object.__setattr__(self, name, float(getattr(self, name)))
-        object.__setattr__(self, "width", int(self.width))
-        object.__setattr__(self, "height", int(self.height))
+        tm = check_theta_max(self.theta_max)
+        normalise_intrinsics(self)
         object.__setattr__(self, "k", k)
         object.__setattr__(self, "theta_max", tm)
         grid = np.linspace(0.0, tm, 2048)
@@ -184,12 +106,6 @@ class FisheyeCamera:
                 "lower theta_max or fix the coefficients",
                 field="theta_max",
             )
-
-    def __getstate__(self) -> dict[str, Any]:
-        return _getstate(self)
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        _setstate(self, state)
 
     # ---------------------------------------------------------------------------------------
     # Polynomial
@@ -297,42 +213,9 @@ class FisheyeCamera:
     # Matrices
 
     @property
-    def K(self) -> FloatArray:
-        """(3, 3) float64 intrinsic matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    @property
     def D(self) -> FloatArray:
         """(4,) or (6,) float64 distortion coefficients; the (4,) form is ``cv2.fisheye``'s D."""
         return np.array(self.k, dtype=np.float64)
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height), pixels: OpenCV's ``imageSize`` order."""
-        return (self.width, self.height)
-
-    def field_of_view_deg(self) -> tuple[float, float]:
-        """(horizontal, vertical) field of view through the principal point, degrees.
-
-        The angle between the bearings of the left and right (top and bottom) image edges at the
-        principal point's row (column); edges beyond theta_max count at theta_max.
-        """
-        edges = np.array(
-            [
-                [-0.5, self.cy],
-                [self.width - 0.5, self.cy],
-                [self.cx, -0.5],
-                [self.cx, self.height - 0.5],
-            ]
-        )
-        mx = (edges[:, 0] - self.cx) / self.fx
-        my = (edges[:, 1] - self.cy) / self.fy
-        theta, _ = self.theta_from_theta_d(np.hypot(mx, my))
-        theta = np.minimum(theta, self.theta_max)
-        return (
-            float(np.degrees(theta[0] + theta[1])),
-            float(np.degrees(theta[2] + theta[3])),
-        )
 
     # ---------------------------------------------------------------------------------------
     # Projection
@@ -350,7 +233,7 @@ class FisheyeCamera:
             the polynomial along the point's true azimuth (never mirrored); it is meaningless
             where valid is False. Points need not be inside the image: check ``in_image``.
         """
-        p = _points(points)
+        p = points_array(points)
         x, y, z = p[..., 0], p[..., 1], p[..., 2]
         rho = np.hypot(x, y)
         theta = np.arctan2(rho, z)
@@ -375,7 +258,7 @@ class FisheyeCamera:
             it the bearing is still a unit vector along the pixel's azimuth, at theta clamped to
             the model's monotonic range; do not trust it.
         """
-        q = _pixels(uv)
+        q = pixels_array(uv)
         mx = (q[..., 0] - self.cx) / self.fx
         my = (q[..., 1] - self.cy) / self.fy
         rd = np.hypot(mx, my)
@@ -395,41 +278,16 @@ class FisheyeCamera:
         With fx != fy the "circle" is an ellipse in pixels. Says nothing about the image bounds;
         combine with ``in_image``.
         """
-        q = _pixels(uv)
+        q = pixels_array(uv)
         rd = np.hypot((q[..., 0] - self.cx) / self.fx, (q[..., 1] - self.cy) / self.fy)
         return rd <= self.theta_d_max
-
-    def in_image(self, uv: ArrayLike) -> BoolArray:
-        """(..., 2) pixels to (...,) bool: True within [-0.5, W - 0.5] x [-0.5, H - 0.5]."""
-        q = _pixels(uv)
-        u, v = q[..., 0], q[..., 1]
-        return (u >= -0.5) & (u <= self.width - 0.5) & (v >= -0.5) & (v <= self.height - 0.5)
-
-    def ray_directions(self) -> FloatArray:
-        """Per-pixel bearings for ray casting, computed once per camera and cached.
-
-        Returns:
-            (height, width, 3) float64 unit vectors in the camera frame through each pixel centre
-            (read-only; copy before modifying). ``valid_pixels()`` says which lie in the circle.
-        """
-        if "rays" not in self._cache:
-            rays, valid = self.unproject(_pixel_grid(self.width, self.height))
-            rays.flags.writeable = False
-            valid.flags.writeable = False
-            self._cache["rays"], self._cache["rays_valid"] = rays, valid
-        return self._cache["rays"]
-
-    def valid_pixels(self) -> BoolArray:
-        """(height, width) bool, read-only: pixel centres inside the image circle."""
-        self.ray_directions()
-        return self._cache["rays_valid"]
 
     # ---------------------------------------------------------------------------------------
     # Derived cameras and serialisation
 
     def scaled(self, width: int, height: int) -> FisheyeCamera:
         """The same optics sampled on a ``width`` x ``height`` grid (same k and theta_max)."""
-        fx, fy, cx, cy = _scale_intrinsics(
+        fx, fy, cx, cy = scale_intrinsics(
             self.width, self.height, self.fx, self.fy, self.cx, self.cy, width, height
         )
         return FisheyeCamera(width, height, fx, fy, cx, cy, self.k, self.theta_max)
@@ -437,7 +295,7 @@ class FisheyeCamera:
     def to_dict(self) -> dict[str, Any]:
         """JSON-able description; ``FisheyeCamera.from_dict`` inverts it exactly."""
         return {
-            "model": "kannala_brandt",
+            "model": self.model,
             "width": self.width,
             "height": self.height,
             "fx": self.fx,
@@ -447,6 +305,15 @@ class FisheyeCamera:
             "k": list(self.k),
             "theta_max": self.theta_max,
         }
+
+    def describe(self) -> str:
+        """One line for ``inspector info`` and the views: model, size, intrinsics, coefficients."""
+        k = ", ".join(f"{v:.6g}" for v in self.k)
+        return (
+            f"{self.model} {self.width}x{self.height}, f=({self.fx:.3f}, {self.fy:.3f}) px, "
+            f"c=({self.cx:.3f}, {self.cy:.3f}) px, k=[{k}], "
+            f"theta_max {np.degrees(self.theta_max):.1f} deg"
+        )
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, prefix: str = "") -> FisheyeCamera:
@@ -464,25 +331,20 @@ class FisheyeCamera:
             raise CameraModelError(
                 f"expected 'kannala_brandt', got {d.get('model')!r}", field=f"{prefix}model"
             )
-        width = _get(d, "width", prefix, int)
-        height = _get(d, "height", prefix, int)
-        fx, fy, cx, cy = (_get(d, key, prefix, float) for key in ("fx", "fy", "cx", "cy"))
-        if "k" not in d:
-            raise CameraModelError("missing field in camera description", field=f"{prefix}k")
-        k = d["k"]
-        if (
-            not isinstance(k, list | tuple | np.ndarray)
-            or len(k) not in (4, 6)
-            or not all(
-                isinstance(v, int | float | np.floating) and not isinstance(v, bool) for v in k
-            )
-        ):
+        width = get_number(d, "width", prefix, int)
+        height = get_number(d, "height", prefix, int)
+        fx, fy, cx, cy = (get_number(d, key, prefix, float) for key in ("fx", "fy", "cx", "cy"))
+        k = d.get("k")
+        if isinstance(k, list | tuple) and len(k) in (8, 12):
             raise CameraModelError(
-                f"expected a list of 4 or 6 numbers, got {k!r}", field=f"{prefix}k"
+                f"expected a list of 4 or 6 numbers, got {len(k)}: a camera with tangential "
+                "(and thin-prism) terms is model 'fisheye624' with k (6), p (2) and s (4)",
+                field=f"{prefix}k",
             )
-        theta_max = _get(d, "theta_max", prefix, float)
+        k = get_numbers(d, "k", prefix, (4, 6))
+        theta_max = get_number(d, "theta_max", prefix, float)
         try:
-            return cls(width, height, fx, fy, cx, cy, tuple(float(v) for v in k), theta_max)
+            return cls(width, height, fx, fy, cx, cy, k, theta_max)
         except CameraModelError as exc:
             raise CameraModelError(exc.detail, field=f"{prefix}{exc.field}") from None
 
@@ -506,17 +368,14 @@ class PinholeCamera:
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        _check_common(self.width, self.height, self.fx, self.fy, self.cx, self.cy, "")
-        for name in ("fx", "fy", "cx", "cy"):
-            object.__setattr__(self, name, float(getattr(self, name)))
-        object.__setattr__(self, "width", int(self.width))
-        object.__setattr__(self, "height", int(self.height))
+        check_common(self.width, self.height, self.fx, self.fy, self.cx, self.cy, "")
+        normalise_intrinsics(self)
 
     def __getstate__(self) -> dict[str, Any]:
-        return _getstate(self)
+        return getstate(self)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        _setstate(self, state)
+        setstate(self, state)
 
     @classmethod
     def from_fov(cls, width: int, height: int, hfov_deg: float) -> PinholeCamera:
@@ -552,7 +411,7 @@ class PinholeCamera:
 
         ``valid`` is True where z > ``min_depth`` (metres); elsewhere uv is NaN.
         """
-        p = _points(points)
+        p = points_array(points)
         z = p[..., 2]
         valid = np.all(np.isfinite(p), axis=-1) & (z > min_depth)
         zs = np.where(valid, z, 1.0)
@@ -561,7 +420,7 @@ class PinholeCamera:
 
     def unproject(self, uv: ArrayLike) -> tuple[FloatArray, BoolArray]:
         """(..., 2) pixels to ((..., 3) float64 unit bearings, (...,) bool valid: finite input)."""
-        q = _pixels(uv)
+        q = pixels_array(uv)
         b = np.stack(
             [
                 (q[..., 0] - self.cx) / self.fx,
@@ -575,21 +434,19 @@ class PinholeCamera:
 
     def in_image(self, uv: ArrayLike) -> BoolArray:
         """(..., 2) pixels to (...,) bool: True within [-0.5, W - 0.5] x [-0.5, H - 0.5]."""
-        q = _pixels(uv)
-        u, v = q[..., 0], q[..., 1]
-        return (u >= -0.5) & (u <= self.width - 0.5) & (v >= -0.5) & (v <= self.height - 0.5)
+        return in_image_bounds(uv, self.width, self.height)
 
     def ray_directions(self) -> FloatArray:
         """(height, width, 3) float64 unit bearings through pixel centres (cached, read-only)."""
         if "rays" not in self._cache:
-            rays, _ = self.unproject(_pixel_grid(self.width, self.height))
+            rays, _ = self.unproject(pixel_grid(self.width, self.height))
             rays.flags.writeable = False
             self._cache["rays"] = rays
         return self._cache["rays"]
 
     def scaled(self, width: int, height: int) -> PinholeCamera:
         """The same view sampled on a ``width`` x ``height`` grid."""
-        fx, fy, cx, cy = _scale_intrinsics(
+        fx, fy, cx, cy = scale_intrinsics(
             self.width, self.height, self.fx, self.fy, self.cx, self.cy, width, height
         )
         return PinholeCamera(width, height, fx, fy, cx, cy)
@@ -613,24 +470,10 @@ class PinholeCamera:
             raise CameraModelError(
                 f"expected 'pinhole', got {d.get('model')!r}", field=f"{prefix}model"
             )
-        width = _get(d, "width", prefix, int)
-        height = _get(d, "height", prefix, int)
-        fx, fy, cx, cy = (_get(d, key, prefix, float) for key in ("fx", "fy", "cx", "cy"))
+        width = get_number(d, "width", prefix, int)
+        height = get_number(d, "height", prefix, int)
+        fx, fy, cx, cy = (get_number(d, key, prefix, float) for key in ("fx", "fy", "cx", "cy"))
         try:
             return cls(width, height, fx, fy, cx, cy)
         except CameraModelError as exc:
             raise CameraModelError(exc.detail, field=f"{prefix}{exc.field}") from None
-
-
-def camera_from_dict(d: Mapping[str, Any], *, prefix: str = "") -> FisheyeCamera | PinholeCamera:
-    """Builds either camera from its ``to_dict`` form, dispatching on ``d["model"]``."""
-    if not isinstance(d, Mapping):
-        raise CameraModelError(f"expected a mapping, got {type(d).__name__}", field=prefix or None)
-    model = d.get("model")
-    if model == "kannala_brandt":
-        return FisheyeCamera.from_dict(d, prefix=prefix)
-    if model == "pinhole":
-        return PinholeCamera.from_dict(d, prefix=prefix)
-    raise CameraModelError(
-        f"expected 'kannala_brandt' or 'pinhole', got {model!r}", field=f"{prefix}model"
-    )

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .camera import CameraModelError, FisheyeCamera, PinholeCamera
+from .fisheye624 import Fisheye624Camera
 from .transforms import R_from_q_xyzw, q_xyzw_from_R, se3
 
 __all__ = [
@@ -193,30 +194,29 @@ _EYE3 = np.eye(3)
 
 
 def foxglove_calibration_from_camera(
-    camera: FisheyeCamera | PinholeCamera, *, frame_id: str
+    camera: FisheyeCamera | Fisheye624Camera | PinholeCamera, *, frame_id: str
 ) -> dict[str, Any]:
     """Fields of ``foxglove.CameraCalibration`` for a camera (all but ``timestamp``).
 
-    ``CameraCalibration(timestamp=..., **fields)`` builds the message. A fisheye camera becomes
-    ``distortion_model="kannala_brandt"`` with ``D = [k1, k2, k3, k4]``; a pinhole camera gets
-    ``distortion_model=""`` and empty D. K and R are 9 row-major floats, P 12 (``[K | 0]``: a
-    monocular camera, no rectification). theta_max has no Foxglove field: the recording keeps the
-    full model beside it (recordings/README.md).
-
-    Raises:
-        ValueError: a 6-coefficient fisheye, which Foxglove's 4-coefficient model cannot carry.
+    ``CameraCalibration(timestamp=..., **fields)`` builds the message. A Kannala-Brandt camera
+    becomes ``distortion_model="kannala_brandt"`` with ``D = [k1, k2, k3, k4]`` (Foxglove's
+    model; a 6-coefficient camera carries all six, of which Foxglove reads the first four). A
+    Fisheye624 camera becomes ``distortion_model="fisheye624"`` with the 12 coefficients
+    ``[k0..k5, p0, p1, s0..s3]``: Foxglove's schema has no such model (its ``fisheye62`` has
+    four radial terms), so this is a project name, and the recording's calibration metadata holds
+    the full model. A pinhole camera gets ``distortion_model=""`` and empty D. K and R are 9
+    row-major floats, P 12 (``[K | 0]``: a monocular camera, no rectification). theta_max has no
+    Foxglove field: the recording keeps it in the calibration metadata (recordings/README.md).
     """
-    if isinstance(camera, FisheyeCamera):
-        if len(camera.k) != 4:
-            raise ValueError(
-                "Foxglove's kannala_brandt model has 4 coefficients; this camera has "
-                f"{len(camera.k)} (keep it in the recording's calibration metadata only)"
-            )
-        model, D = "kannala_brandt", [float(v) for v in camera.k]
+    if isinstance(camera, FisheyeCamera | Fisheye624Camera):
+        model, D = camera.model, [float(v) for v in camera.D]
     elif isinstance(camera, PinholeCamera):
         model, D = "", []
     else:
-        raise TypeError(f"expected FisheyeCamera or PinholeCamera, got {type(camera).__name__}")
+        raise TypeError(
+            "expected FisheyeCamera, Fisheye624Camera or PinholeCamera, "
+            f"got {type(camera).__name__}"
+        )
     K = camera.K
     P = np.c_[K, np.zeros(3)]
     return {
@@ -233,13 +233,14 @@ def foxglove_calibration_from_camera(
 
 def camera_from_foxglove_calibration(
     calibration: Mapping[str, Any] | Any, *, theta_max: float | None = None
-) -> FisheyeCamera | PinholeCamera:
+) -> FisheyeCamera | Fisheye624Camera | PinholeCamera:
     """Camera from a ``foxglove.CameraCalibration`` (protobuf message or dict of its fields).
 
     Args:
         calibration: the message or mapping (``width``, ``height``, ``distortion_model``, ``D``,
             ``K``).
-        theta_max: calibrated incidence limit, radians; required for ``kannala_brandt``.
+        theta_max: valid incidence limit, radians; required for ``kannala_brandt``; for
+            ``fisheye624`` None derives it (``fisheye624.default_theta_max``).
 
     Raises:
         CameraModelError: a missing or malformed field (``field`` names it) or an unsupported
@@ -263,14 +264,23 @@ def camera_from_foxglove_calibration(
     model = get("distortion_model")
     if model == "kannala_brandt":
         D = [float(v) for v in get("D")]
-        if len(D) != 4:
-            raise CameraModelError(f"kannala_brandt needs 4 numbers, got {len(D)}", field="D")
+        if len(D) not in (4, 6):
+            raise CameraModelError(
+                f"kannala_brandt needs 4 (or 6) numbers, got {len(D)}", field="D"
+            )
         if theta_max is None:
             raise CameraModelError("theta_max is required for a kannala_brandt camera")
         return FisheyeCamera(width, height, fx, fy, cx, cy, tuple(D), theta_max)
+    if model == Fisheye624Camera.model:
+        D = [float(v) for v in get("D")]
+        if len(D) != 12:
+            raise CameraModelError(
+                f"fisheye624 needs 12 numbers (k0..k5, p0, p1, s0..s3), got {len(D)}", field="D"
+            )
+        return Fisheye624Camera(width, height, fx, fy, cx, cy, D[:6], D[6:8], D[8:], theta_max)
     if model in ("", "none"):
         return PinholeCamera(width, height, fx, fy, cx, cy)
     raise CameraModelError(
-        f"unsupported distortion model {model!r} (expected 'kannala_brandt')",
+        f"unsupported distortion model {model!r} (expected 'kannala_brandt' or 'fisheye624')",
         field="distortion_model",
     )

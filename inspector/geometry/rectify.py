@@ -19,7 +19,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .camera import FisheyeCamera, PinholeCamera
+from .camera import PinholeCamera
+from .camera_model import CameraModel
 from .rig import StereoRig
 from .transforms import se3
 
@@ -37,7 +38,7 @@ BoolArray = NDArray[np.bool_]
 
 
 def remap_tables(
-    fisheye: FisheyeCamera, pinhole: PinholeCamera, R_view_cam: ArrayLike
+    fisheye: CameraModel, pinhole: PinholeCamera, R_view_cam: ArrayLike
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """``cv2.remap`` tables resampling a fisheye image into a rotated pinhole view.
 
@@ -91,7 +92,7 @@ class PinholeRemap:
         map_x, map_y: (pinhole.height, pinhole.width) float32 ``cv2.remap`` tables.
     """
 
-    fisheye: FisheyeCamera
+    fisheye: CameraModel
     pinhole: PinholeCamera
     R_view_cam: FloatArray
     map_x: NDArray[np.float32]
@@ -143,7 +144,7 @@ def _check_rotation(R: FloatArray) -> None:
 
 
 def pinhole_view(
-    fisheye: FisheyeCamera,
+    fisheye: CameraModel,
     *,
     R_view_cam: ArrayLike | None = None,
     width: int | None = None,

@@ -1,4 +1,5 @@
-"""Stereo rig: two fisheye cameras with the transform between them, and triangulation.
+"""Stereo rig: two fisheye cameras (any ``CameraModel``) with the transform between them, and
+triangulation.
 
 ``cam0`` is the left camera and the reference frame of every label; ``T_cam0_cam1`` maps points in
 cam1's frame into cam0's, so cam1's optical centre in cam0 is ``T_cam0_cam1[:3, 3]``.
@@ -14,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .camera import CameraModelError, FisheyeCamera
+from .camera_model import CameraModel, fisheye_from_dict
 from .conventions import T_from_list, T_to_list
 from .transforms import R_from_ypr, se3, se3_apply, se3_inverse
 
@@ -55,7 +57,7 @@ class Triangulation(NamedTuple):
 
 
 class StereoProjection(NamedTuple):
-    """Projections of cam0-frame points into both cameras (each as ``FisheyeCamera.project``).
+    """Projections of cam0-frame points into both cameras (each as ``CameraModel.project``).
 
     Attributes:
         uv0, uv1: (N, 2) float64 pixels in cam0 and cam1.
@@ -73,13 +75,14 @@ class StereoRig:
     """A calibrated stereo pair.
 
     Attributes:
-        cam0: left camera (reference of every label).
+        cam0: left camera (reference of every label): any ``CameraModel`` (Kannala-Brandt or
+            Fisheye624; the two may differ).
         cam1: right camera.
         T_cam0_cam1: (4, 4) float64 rigid transform mapping cam1 points into cam0 (read-only).
     """
 
-    cam0: FisheyeCamera
-    cam1: FisheyeCamera
+    cam0: CameraModel
+    cam1: CameraModel
     T_cam0_cam1: FloatArray
 
     def __post_init__(self) -> None:
@@ -102,6 +105,11 @@ class StereoRig:
     def T_cam1_cam0(self) -> FloatArray:
         """(4, 4) float64 inverse of ``T_cam0_cam1``."""
         return se3_inverse(self.T_cam0_cam1)
+
+    @property
+    def models(self) -> tuple[str, str]:
+        """The cameras' model names (``kannala_brandt``, ``fisheye624``), cam0 then cam1."""
+        return (self.cam0.model, self.cam1.model)
 
     @property
     def baseline_m(self) -> float:
@@ -186,8 +194,8 @@ class StereoRig:
         for key in ("cam0", "cam1", "T_cam0_cam1"):
             if key not in d:
                 raise CameraModelError("missing field in rig description", field=key)
-        cam0 = FisheyeCamera.from_dict(d["cam0"], prefix="cam0.")
-        cam1 = FisheyeCamera.from_dict(d["cam1"], prefix="cam1.")
+        cam0 = fisheye_from_dict(d["cam0"], prefix="cam0.")
+        cam1 = fisheye_from_dict(d["cam1"], prefix="cam1.")
         try:
             T = T_from_list(d["T_cam0_cam1"], name="T_cam0_cam1")
         except ValueError as exc:

@@ -2,9 +2,10 @@
 
 Rerun's ``Pinhole`` and viser's frustums know no distortion (rerun issue #2315), so nothing 3D
 may be projected into a fisheye image by a viewer. Every 2D overlay of a fisheye image is made
-here, in pixels, with :meth:`FisheyeCamera.project`: the hand cube's 12 edges are sampled
-densely and projected point by point, so they come out as the curves a fisheye lens makes of
-straight lines, broken wherever an edge leaves the calibrated field of view (``theta_max``).
+here, in pixels, with the camera model's ``project`` (Kannala-Brandt or Fisheye624): the hand
+cube's 12 edges are sampled densely and projected point by point, so they come out as the curves
+a fisheye lens makes of straight lines, broken wherever an edge leaves the calibrated field of
+view (``theta_max``).
 
 This module is pure numpy: no viewer, no file. ``rerun_log`` and ``viser_app`` draw what it
 returns; ``draw`` renders the same overlays onto an image with OpenCV.
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from inspector.geometry.camera import FisheyeCamera
+from inspector.geometry.camera_model import CameraModel
 from inspector.geometry.transforms import se3_apply
 from inspector.labelling.cube import HAND_CUBE_TIP
 
@@ -87,7 +88,7 @@ def sample_segments(a: ArrayLike, b: ArrayLike, samples: int) -> FloatArray:
 
 
 def _refine_crossing(
-    camera: FisheyeCamera, inside: FloatArray, outside: FloatArray, iterations: int
+    camera: CameraModel, inside: FloatArray, outside: FloatArray, iterations: int
 ) -> FloatArray:
     """Bisects each 3D segment ``inside -> outside`` for the point where validity is lost.
 
@@ -106,7 +107,7 @@ def _refine_crossing(
 
 
 def project_polylines(
-    camera: FisheyeCamera,
+    camera: CameraModel,
     points_cam: ArrayLike,
     *,
     refine_iterations: int = 12,
@@ -177,7 +178,7 @@ class CubeOverlay:
 
 
 def hand_cube_overlay(
-    camera: FisheyeCamera,
+    camera: CameraModel,
     T_cam_tip: ArrayLike,
     *,
     corners_tip: ArrayLike = HAND_CUBE_CORNERS_TIP,
@@ -206,7 +207,7 @@ def hand_cube_overlay(
 
 
 def unproject_uvz(
-    camera: FisheyeCamera, uv: ArrayLike, z: ArrayLike
+    camera: CameraModel, uv: ArrayLike, z: ArrayLike
 ) -> tuple[FloatArray, BoolArray]:
     """3D points from pixels and depth along the optical axis (the model's (u, v, z) output).
 

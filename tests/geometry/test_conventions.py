@@ -136,9 +136,11 @@ def test_foxglove_calibration_round_trip_through_protobuf():
 
 def test_foxglove_calibration_bad_input():
     cam = default_camera()
-    six = FisheyeCamera(640, 480, cam.fx, cam.fy, cam.cx, cam.cy, (*cam.k, 0.0, 0.0), 1.7)
-    with pytest.raises(ValueError, match="4 coefficients"):
-        foxglove_calibration_from_camera(six, frame_id="cam0")
+    # A 6-coefficient camera carries all six (as the recordings do; Foxglove reads four).
+    six = FisheyeCamera(640, 480, cam.fx, cam.fy, cam.cx, cam.cy, (*cam.k, 1e-4, 0.0), 1.7)
+    six_fields = foxglove_calibration_from_camera(six, frame_id="cam0")
+    assert len(six_fields["D"]) == 6
+    assert camera_from_foxglove_calibration(six_fields, theta_max=1.7) == six
     fields = foxglove_calibration_from_camera(cam, frame_id="cam0")
     with pytest.raises(CameraModelError, match="theta_max"):
         camera_from_foxglove_calibration(fields)
