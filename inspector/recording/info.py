@@ -111,7 +111,10 @@ def summarize(path: str | Path) -> RecordingInfo:
         baseline = T = None
         if rd.has_rig:
             rig = rd.rig
-            cameras = {"cam0": rig.cam0.to_dict(), "cam1": rig.cam1.to_dict()}
+            cameras = {
+                name: {**cam.to_dict(), "description": cam.describe()}
+                for name, cam in (("cam0", rig.cam0), ("cam1", rig.cam1))
+            }
             baseline = rig.baseline_m
             T = [float(v) for v in np.asarray(rig.T_cam0_cam1).reshape(16)]
         for topic, cal in rd.camera_calibrations().items():
@@ -204,17 +207,8 @@ def format_info(info: RecordingInfo) -> str:
         lines.append("  (no calibration in this file)")
     for name in sorted(info.cameras):
         cam = info.cameras[name]
-        if "fx" in cam:
-            k = ", ".join(f"{v:.6g}" for v in cam["k"])
-            fov = ""
-            if "theta_max" in cam:
-                fov = f", theta_max {np.degrees(cam['theta_max']):.1f} deg"
-            lines.append(
-                f"  {name}: {cam.get('model', '?')} {cam['width']}x{cam['height']}, "
-                f"f=({cam['fx']:.3f}, {cam['fy']:.3f}) px, "
-                f"c=({cam['cx']:.3f}, {cam['cy']:.3f}) px, "
-                f"k=[{k}]{fov}"
-            )
+        if "description" in cam:
+            lines.append(f"  {name}: {cam['description']}")
         if "foxglove" in cam:
             fx = cam["foxglove"]
             lines.append(

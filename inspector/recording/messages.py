@@ -26,6 +26,7 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.timestamp_pb2 import Timestamp
 from numpy.typing import ArrayLike, NDArray
 
+from inspector.geometry.conventions import foxglove_calibration_from_camera
 from inspector.geometry.transforms import T_from_q_xyzw_t, q_xyzw_t_from_T
 
 __all__ = [
@@ -146,24 +147,15 @@ def image_message(timestamp_ns_: int, frame_id: str, data: bytes, fmt: str) -> C
 
 
 def calibration_message(timestamp_ns_: int, frame_id: str, camera: Any) -> CameraCalibration:
-    """``foxglove.CameraCalibration`` of a Kannala–Brandt fisheye camera.
+    """``foxglove.CameraCalibration`` of a fisheye camera.
 
     Args:
-        camera: an ``inspector.geometry.FisheyeCamera`` (width, height, fx, fy, cx, cy, k). ``D``
-            holds its radial coefficients k1..k4 (k1..k6 for the 6-coefficient form: Foxglove
-            uses the first four); ``P`` is ``[K | 0]`` since the images are not rectified.
+        camera: an ``inspector.geometry.CameraModel``. ``distortion_model`` is its model name
+            (``kannala_brandt``: ``D`` = k1..k4, or k1..k6 of which Foxglove uses the first four;
+            ``fisheye624``: ``D`` = k0..k5, p0, p1, s0..s3); ``P`` is ``[K | 0]`` since the images
+            are not rectified (``geometry.conventions.foxglove_calibration_from_camera``).
     """
-    fx, fy, cx, cy = (float(camera.fx), float(camera.fy), float(camera.cx), float(camera.cy))
-    msg = CameraCalibration(
-        frame_id=frame_id,
-        width=int(camera.width),
-        height=int(camera.height),
-        distortion_model="kannala_brandt",
-        D=[float(v) for v in np.asarray(camera.k, dtype=np.float64).ravel()],
-        K=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-        R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        P=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-    )
+    msg = CameraCalibration(**foxglove_calibration_from_camera(camera, frame_id=frame_id))
     set_timestamp(msg.timestamp, timestamp_ns_)
     return msg
 

@@ -117,6 +117,7 @@ class SequenceReader:
                 raise RecordingError(
                     f"metadata {s.META_HMD!r} lacks {key!r}", path=self.path, field=key
                 )
+        hmd["format_version"] = s.decode_format_version(hmd["format_version"])
         s.check_format_version(hmd["format_version"], path=self.path)
         if hmd["kind"] not in s.KINDS:
             raise RecordingError(

@@ -8,6 +8,8 @@ protobuf messages are built and parsed in :mod:`.messages`.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Sequence
 from pathlib import Path
 
 from inspector.errors import FormatVersionError, RecordingError
@@ -15,6 +17,7 @@ from inspector.errors import FormatVersionError, RecordingError
 __all__ = [
     "FORMAT_MAJOR",
     "FORMAT_VERSION",
+    "FORMAT_VERSION_FISHEYE624",
     "FORMAT_VERSION_RAW_IMAGES",
     "KINDS",
     "META_CALIBRATION",
@@ -28,13 +31,18 @@ __all__ = [
     "TOPIC_TF_STATIC",
     "VICON_POSE_TOPICS",
     "check_format_version",
+    "decode_format_version",
+    "encode_format_version",
+    "format_version_for",
 ]
 
-#: The version this code writes. Readers accept any 1.x file; minor versions only add topics,
-#: metadata records or optional fields, or (1.1) an alternative schema for the camera image topics
-#: (``foxglove.RawImage``): files that use it say 1.1, every other file 1.0.
+#: The versions this code writes. Readers accept any 1.x file; minor versions only add topics,
+#: metadata records or optional fields, (1.1) an alternative schema for the camera image topics
+#: (``foxglove.RawImage``) or (1.2) the ``fisheye624`` camera model. A file says the lowest
+#: version whose features it uses (``format_version_for``): most files still say 1.0.
 FORMAT_VERSION = "1.0"
 FORMAT_VERSION_RAW_IMAGES = "1.1"
+FORMAT_VERSION_FISHEYE624 = "1.2"
 FORMAT_MAJOR = 1
 
 #: File kinds (metadata ``hmd_inspector.kind``).
@@ -96,6 +104,40 @@ REQUIRED_TOPICS: dict[str, tuple[str, ...]] = {
 
 #: Kinds whose files must carry the ``calibration`` metadata record (the stereo rig).
 KINDS_WITH_RIG = ("raw", "labelled")
+
+
+def format_version_for(*, image_format: str, camera_models: Sequence[str] = ()) -> str:
+    """The version a file needs: 1.2 with a ``fisheye624`` camera, 1.1 with raw images, else 1.0.
+
+    Args:
+        image_format: the writer's camera image storage (``png``, ``jpeg``, ``raw``).
+        camera_models: the rig's camera model names (``StereoRig.models``), empty without a rig.
+    """
+    if "fisheye624" in camera_models:
+        return FORMAT_VERSION_FISHEYE624
+    if image_format == "raw":
+        return FORMAT_VERSION_RAW_IMAGES
+    return FORMAT_VERSION
+
+
+def encode_format_version(version: str) -> str:
+    """The stored text of ``format_version``: a JSON string (``"1.2"`` with its quotes).
+
+    MCAP metadata values are JSON text in this format (``metadata.py``); a bare ``1.2`` would read
+    as the number 1.2, and ``1.10`` as 1.1.
+    """
+    return json.dumps(str(version))
+
+
+def decode_format_version(text: str) -> str:
+    """``format_version`` from its stored text: a JSON string (``"1.2"``, written since 1.2) or
+    the bare ``MAJOR.MINOR`` text of older writers (``1.1``, read as written, never as a float)."""
+    text = str(text).strip()
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return text
+    return value if isinstance(value, str) else text
 
 
 def check_format_version(version: str, *, path: str | Path | None = None) -> tuple[int, int]:

@@ -148,8 +148,11 @@ class SequenceWriter:
             (
                 s.META_HMD,
                 {
-                    "format_version": (
-                        s.FORMAT_VERSION_RAW_IMAGES if image_format == "raw" else s.FORMAT_VERSION
+                    "format_version": s.encode_format_version(
+                        s.format_version_for(
+                            image_format=image_format,
+                            camera_models=rig.models if rig is not None else (),
+                        )
                     ),
                     "kind": kind,
                     "sequence_id": self.sequence_id,

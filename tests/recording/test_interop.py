@@ -20,7 +20,8 @@ def test_mcap_reader_decodes_every_topic(sample: Path) -> None:
         summary = reader.get_summary()
         assert summary is not None and summary.chunk_indexes
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
-        assert meta["hmd_inspector"]["format_version"] == "1.0"
+        # A JSON string (with its quotes), as every metadata value is JSON text.
+        assert json.loads(meta["hmd_inspector"]["format_version"]) == "1.0"
         assert json.loads(meta["calibration"]["rig"]) == tiny_rig().to_dict()
         counts: dict[str, int] = {}
         images: list[np.ndarray] = []
