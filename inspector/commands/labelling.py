@@ -62,6 +62,15 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "-o", "--output", type=Path, required=True, help="the raw capture to write (.mcap)"
         )
+        parser.add_argument(
+            "--calibration",
+            type=Path,
+            default=None,
+            metavar="FILE",
+            help="the stereo calibration, when it is not in the directory: calibration.json "
+            "(ours), an Aria online_calibration.jsonl or a Quest 3 camera_models.json "
+            "(default: whichever of these the directory holds)",
+        )
         parser.add_argument("--no-progress", action="store_true", help="no progress bar")
         parser.set_defaults(func=_import)
     else:  # pragma: no cover - cli.COMMANDS names only these
@@ -151,10 +160,16 @@ def _stats(args: argparse.Namespace) -> int:
 def _import(args: argparse.Namespace) -> int:
     from inspector.labelling.importer import import_directory
 
-    n = import_directory(
+    report = import_directory(
         args.directory,
         args.output,
+        calibration=args.calibration,
         progress=_bar("import", args.no_progress or not sys.stderr.isatty()),
     )
-    print(f"{args.directory} -> {args.output}: {n} image pairs")
+    print(
+        f"{args.directory} -> {args.output}: {report.frames} image pairs, calibration "
+        f"{report.calibration} ({report.layout})"
+    )
+    for part in report.missing:
+        print(f"  missing {part.name}: {part.consequence}")
     return 0

@@ -3,7 +3,9 @@
 The directory layout is documented in recordings/README.md ("Importing your own capture")::
 
     DIR/
-      calibration.json           {"rig": StereoRig.to_dict()} (or the rig dict itself)
+      calibration.json           {"rig": StereoRig.to_dict()} (or the rig dict itself); or, read
+                                 directly, an Aria online_calibration.jsonl (also under
+                                 mps/slam/) or a Quest 3 camera_models.json (device_calibration)
       cam0/<timestamp_ns>.png    mono8 images (png, jpg, jpeg, pgm, bmp, tif), name = camera-clock
       cam1/<timestamp_ns>.png    time in integer ns; cam0 and cam1 hold the same timestamps
       vicon_headset.csv          timestamp_ns,tx,ty,tz,qx,qy,qz,qw[,tracked]  T_vicon_headset
@@ -21,7 +23,11 @@ The directory layout is documented in recordings/README.md ("Importing your own 
 Vicon CSVs are in the Vicon clock, metres and unit quaternions (x, y, z, w). A row with
 ``tracked`` = 0 marks the subject as lost from that time (its pose columns may be empty); the
 next tracked row marks it found again; both become ``/vicon/status`` events. Rows must be in
-strictly increasing time order.
+strictly increasing time order, and quaternions unit (a non-unit one is refused, never normalised
+silently).
+
+The optional parts each leave something undone; ``import_directory`` names what is missing and
+what will not work without it (``ImportReport.missing``, logged as warnings).
 
 ``export_directory`` writes the same layout from a recording (used to test the importer on a
 simulated capture, and to hand a capture to other tools).
@@ -34,6 +40,7 @@ import json
 import logging
 import os
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,12 +48,21 @@ import cv2
 import numpy as np
 
 from inspector.errors import InputError
-from inspector.geometry import StereoRig
 from inspector.geometry.transforms import T_from_q_xyzw_t, q_xyzw_t_from_T
 from inspector.recording import schema as s
 from inspector.recording.writer import SequenceWriter
 
-__all__ = ["IMAGE_SUFFIXES", "export_directory", "import_directory"]
+from .device_calibration import QUATERNION_NORM_TOL, read_rig
+
+__all__ = [
+    "CALIBRATION_FILES",
+    "IMAGE_SUFFIXES",
+    "OPTIONAL_PARTS",
+    "ImportReport",
+    "MissingPart",
+    "export_directory",
+    "import_directory",
+]
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +74,69 @@ _POSE_FILES = {
     "vicon_headset.csv": (s.TOPIC_VICON_HEADSET, "headset"),
     "vicon_controller.csv": (s.TOPIC_VICON_CONTROLLER, "controller"),
 }
+
+#: Calibration files looked for in DIR, in the layouts ``device_calibration.read_rig`` reads.
+CALIBRATION_FILES = (
+    "calibration.json",
+    "camera_models.json",
+    "online_calibration.jsonl",
+    "mps/slam/online_calibration.jsonl",
+)
+
+#: The optional parts of the layout and what will not work without each.
+OPTIONAL_PARTS: dict[str, str] = {
+    "imu_headset.csv": (
+        "no headset IMU: `inspector label` cannot align the Vicon and camera clocks (it "
+        "correlates the headset gyroscope with the Vicon rotation), so it will refuse this capture"
+    ),
+    "imu_controller.csv": (
+        "no controller IMU: the clock alignment uses the headset alone (less robust when the "
+        "head keeps still)"
+    ),
+    "metadata.json": (
+        "no controller marker positions (controller.markers_cb): labels carry no markers_uv, "
+        "and `inspector audit` cannot measure the share of attribution on the markers"
+    ),
+    "handeye": (
+        "no hand-eye capture (handeye/): give `inspector label --handeye CAL.mcap`, or it cannot "
+        "solve the headset-to-camera calibration"
+    ),
+    "tip": (
+        "no tip capture (tip/): give `inspector label --tip CAL.mcap`, or it cannot calibrate "
+        "the controller tip offset"
+    ),
+}
+
+
+@dataclass(frozen=True)
+class MissingPart:
+    """An optional part of the capture directory that is absent.
+
+    Attributes:
+        name: the file or folder (``imu_headset.csv``, ``handeye``...).
+        consequence: what will not work without it.
+    """
+
+    name: str
+    consequence: str
+
+
+@dataclass(frozen=True)
+class ImportReport:
+    """What ``import_directory`` wrote.
+
+    Attributes:
+        frames: image pairs written.
+        calibration: the calibration file read (relative to the directory).
+        layout: its layout (``hmd_inspector``, ``aria_online_calibration``,
+            ``quest3_camera_models``).
+        missing: the optional parts that are absent, with their consequences.
+    """
+
+    frames: int
+    calibration: str
+    layout: str
+    missing: tuple[MissingPart, ...] = field(default_factory=tuple)
 
 
 def _images(folder: Path) -> list[tuple[int, Path]]:
@@ -82,7 +161,9 @@ def _images(folder: Path) -> list[tuple[int, Path]]:
     return out
 
 
-def _read_image(path: Path, size: tuple[int, int] | None) -> np.ndarray:
+def _read_image(
+    path: Path, size: tuple[int, int] | None, calibration: str = "calibration.json"
+) -> np.ndarray:
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputError("cannot read image", path=path)
@@ -94,7 +175,7 @@ def _read_image(path: Path, size: tuple[int, int] | None) -> np.ndarray:
         raise InputError(f"image is {img.dtype}: expected 8-bit (mono8)", path=path)
     if size is not None and img.shape != size:
         raise InputError(
-            f"image is {img.shape[1]}x{img.shape[0]}, calibration.json says {size[1]}x{size[0]}",
+            f"image is {img.shape[1]}x{img.shape[0]}, {calibration} says {size[1]}x{size[0]}",
             path=path,
         )
     return img
@@ -174,6 +255,15 @@ def _read_poses(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     bad = np.flatnonzero(ok & (norms < 1e-9))
     if bad.size:
         raise InputError(f"row {int(bad[0]) + 2}: zero quaternion", path=path)
+    bad = np.flatnonzero(ok & (np.abs(norms - 1.0) > QUATERNION_NORM_TOL))
+    if bad.size:
+        raise InputError(
+            f"row {int(bad[0]) + 2}: quaternion (qx, qy, qz, qw) has norm {norms[bad[0]]:.6g}: "
+            f"expected a unit quaternion (|q| = 1 within {QUATERNION_NORM_TOL:g}); it is not "
+            "normalised silently, check the columns",
+            path=path,
+            field="qw",
+        )
     T = T_from_q_xyzw_t(v[ok, 3:], v[ok, :3]) if ok.any() else np.zeros((0, 4, 4))
     return t, ok, T, tracked
 
@@ -205,18 +295,52 @@ def _json(path: Path) -> Any:
         raise InputError(f"cannot read JSON: {exc}", path=path) from None
 
 
+def _find_calibration(src: Path, given: Path | None) -> Path:
+    if given is not None:
+        return given
+    found = [src / name for name in CALIBRATION_FILES if (src / name).is_file()]
+    if not found:
+        raise InputError(
+            "calibration.json missing (the stereo rig; an Aria online_calibration.jsonl or a "
+            "Quest 3 camera_models.json is read too)",
+            path=src / "calibration.json",
+        )
+    if len(found) > 1:
+        names = ", ".join(str(p.relative_to(src)) for p in found)
+        raise InputError(f"several calibration files ({names}): pass --calibration FILE", path=src)
+    return found[0]
+
+
+def _missing_parts(src: Path, meta: dict) -> tuple[MissingPart, ...]:
+    out = []
+    for name, consequence in OPTIONAL_PARTS.items():
+        present = (src / name).exists()
+        if name == "metadata.json":
+            present = bool((meta.get("controller") or {}).get("markers_cb"))
+        if not present:
+            out.append(MissingPart(name, consequence))
+    return tuple(out)
+
+
 def import_directory(
-    src: str | Path, out: str | Path, *, progress: Callable[[int, int], None] | None = None
-) -> int:
+    src: str | Path,
+    out: str | Path,
+    *,
+    calibration: str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ImportReport:
     """Imports a capture directory into a raw capture.
 
     Args:
         src: the directory (layout in the module docstring).
         out: the ``.mcap`` to write (replaced atomically when complete).
+        calibration: the calibration file, when it is not one of ``CALIBRATION_FILES`` in
+            ``src`` (any layout ``device_calibration.read_rig`` reads).
         progress: ``progress(done, total)`` over the image pairs.
 
     Returns:
-        Number of image pairs written.
+        The report: pairs written, the calibration used, the optional parts missing (each also
+        logged as a warning naming what will not work without it).
 
     Raises:
         InputError: the directory does not follow the layout (the message names the file).
@@ -224,13 +348,7 @@ def import_directory(
     src, out = Path(src), Path(out)
     if not src.is_dir():
         raise InputError("capture directory not found", path=src)
-    cal = _json(src / "calibration.json") if (src / "calibration.json").is_file() else None
-    if cal is None:
-        raise InputError("calibration.json missing (the stereo rig)", path=src / "calibration.json")
-    try:
-        rig = StereoRig.from_dict(cal.get("rig", cal) if isinstance(cal, dict) else cal)
-    except Exception as exc:  # CameraModelError and friends: report the file
-        raise InputError(f"bad stereo rig: {exc}", path=src / "calibration.json") from None
+    cal_path = _find_calibration(src, None if calibration is None else Path(calibration))
     cam0 = _images(src / "cam0")
     cam1 = _images(src / "cam1")
     t0 = [t for t, _ in cam0]
@@ -246,16 +364,19 @@ def import_directory(
         )
     if not t0:
         raise InputError("no images", path=src / "cam0")
+    rig, source = read_rig(cal_path, at_ns=t0[0])
     meta = _json(src / "metadata.json") if (src / "metadata.json").is_file() else {}
     if not isinstance(meta, dict):
         raise InputError("expected a JSON object", path=src / "metadata.json")
     records: dict[str, dict] = {k: v for k, v in meta.items() if isinstance(v, dict)}
     records.setdefault("session", {})
+    cal_name = str(cal_path.relative_to(src)) if cal_path.is_relative_to(src) else cal_path.name
     records["session"] = {
         **records["session"],
         "frames": len(t0),
         "source": "import",
         "size": f"{rig.cam0.width}x{rig.cam0.height}",
+        "calibration": {**source, "file": cal_name, "models": list(rig.models)},
     }
     target = src / "handeye" / "target.json"
     if target.is_file():
@@ -282,11 +403,14 @@ def import_directory(
         if tip.is_dir()
         else None
     )
+    missing = _missing_parts(src, records)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
         with SequenceWriter(tmp, kind="raw", rig=rig, metadata=records) as w:
             for i, ((t, p0), (_, p1)) in enumerate(zip(cam0, cam1, strict=True)):
-                w.write_images(i, t, _read_image(p0, size), _read_image(p1, size))
+                w.write_images(
+                    i, t, _read_image(p0, size, cal_name), _read_image(p1, size, cal_name)
+                )
                 if progress is not None:
                     progress(i + 1, len(cam0))
             for name, (topic, subject) in _POSE_FILES.items():
@@ -294,7 +418,9 @@ def import_directory(
             for topic, parsed in imus.items():
                 _write_imu(w, parsed, topic)
             for t, p in he_images:
-                w.write_image(s.TOPIC_HANDEYE_IMAGE, t, _read_image(p, size), frame_id="cam0")
+                w.write_image(
+                    s.TOPIC_HANDEYE_IMAGE, t, _read_image(p, size, cal_name), frame_id="cam0"
+                )
             if he_poses is not None:
                 _write_poses(w, he_poses, s.TOPIC_HANDEYE_HEADSET, None)
             if tip_poses is not None:
@@ -304,7 +430,9 @@ def import_directory(
     finally:
         if tmp.exists():
             tmp.unlink()
-    return len(t0)
+    for part in missing:
+        log.warning("%s: %s missing: %s", src, part.name, part.consequence)
+    return ImportReport(len(t0), cal_name, str(source["layout"]), missing)
 
 
 # --------------------------------------------------------------------------------------------
