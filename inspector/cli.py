@@ -33,6 +33,11 @@ COMMANDS: list[tuple[str, str, str]] = [
         "labelling",
         "turn a capture directory (images, CSVs, calibration) into a raw capture",
     ),
+    (
+        "import-hot3d",
+        "labelling",
+        "turn a HOT3D-Clips clip into a labelled sequence whose controller is one object",
+    ),
     ("view", "view", "view a sequence and its predictions in Rerun (native, web or .rrd)"),
     ("serve", "view", "serve a sequence and its predictions in the browser (viser 3D scene)"),
     ("demo", "view", "first run: make a labelled, predicted sample sequence and open the view"),

@@ -1,5 +1,5 @@
-"""`inspector label`, `inspector stats` and `inspector import`: wiring only (logic in
-inspector.labelling)."""
+"""`inspector label`, `inspector stats`, `inspector import` and `inspector import-hot3d`: wiring
+only (logic in inspector.labelling)."""
 
 from __future__ import annotations
 
@@ -73,6 +73,47 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         )
         parser.add_argument("--no-progress", action="store_true", help="no progress bar")
         parser.set_defaults(func=_import)
+    elif name == "import-hot3d":
+        parser.add_argument(
+            "clip",
+            type=Path,
+            metavar="CLIP_OR_DIR",
+            help="a HOT3D-Clips clip: clip-<ID>.tar or the folder it extracts to",
+        )
+        parser.add_argument(
+            "--object",
+            required=True,
+            metavar="ID",
+            help="the object (its BOP id, a key of the clip's objects.json) that plays the "
+            "controller: its pose is the tip frame, its model's bounding box the hand cube",
+        )
+        parser.add_argument(
+            "-o", "--output", type=Path, required=True, help="the labelled sequence to write"
+        )
+        parser.add_argument(
+            "--models",
+            type=Path,
+            default=None,
+            metavar="DIR",
+            help="folder of the object models obj_<ID>.glb (default: object_models_eval or "
+            "object_models beside the clip's split folder)",
+        )
+        parser.add_argument(
+            "--image-format",
+            choices=["png", "jpeg", "raw"],
+            default="png",
+            help="how the images are stored (default: %(default)s, a lossless copy of the "
+            "clip's decoded JPEG pixels; jpeg re-encodes them, raw is foxglove.RawImage)",
+        )
+        parser.add_argument(
+            "--min-visibility",
+            type=float,
+            default=0.0,
+            help="flag frames whose visible fraction of the object in cam0 is at most this as "
+            "not_visible (default: %(default)s: only frames where none of it is visible)",
+        )
+        parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+        parser.set_defaults(func=_import_hot3d)
     else:  # pragma: no cover - cli.COMMANDS names only these
         raise ValueError(name)
 
@@ -172,4 +213,28 @@ def _import(args: argparse.Namespace) -> int:
     )
     for part in report.missing:
         print(f"  missing {part.name}: {part.consequence}")
+    return 0
+
+
+def _import_hot3d(args: argparse.Namespace) -> int:
+    from inspector.labelling.hot3d import import_hot3d_clip
+
+    report = import_hot3d_clip(
+        args.clip,
+        args.output,
+        object_id=args.object,
+        models=args.models,
+        image_format=args.image_format,
+        min_visibility=args.min_visibility,
+        progress=_bar("import-hot3d", args.no_progress or not sys.stderr.isatty()),
+    )
+    c = report.counts
+    lo, hi = report.box_m
+    size = " x ".join(f"{(b - a) * 100:.1f}" for a, b in zip(lo, hi, strict=True))
+    print(
+        f"{args.clip} -> {args.output}: {report.frames} frames ({report.device}), object "
+        f"{args.object} ({report.model.name}, box {size} cm): {c['kept']} kept, "
+        f"{c['dropped']} flagged (not_visible {c.get('not_visible', 0)}, vicon_lost "
+        f"{c['vicon_lost']}, out_of_range {c['out_of_range']})"
+    )
     return 0

@@ -26,11 +26,17 @@ TIP_COLOR = (1.0, 1.0, 0.0, 1.0)
 MARKER_COLOR = (1.0, 0.0, 1.0, 1.0)
 
 _s = np.linspace(0.0, 1.0, EDGE_SAMPLES)
-#: (12 * EDGE_SAMPLES, 3) points along the cube edges in the tip frame.
-_EDGE_POINTS_TIP: NDArray[np.float64] = (
-    HAND_CUBE_TIP[CUBE_EDGES[:, 0], None, :] * (1 - _s)[None, :, None]
-    + HAND_CUBE_TIP[CUBE_EDGES[:, 1], None, :] * _s[None, :, None]
-).reshape(-1, 3)
+
+
+def _edge_points(cube_tip: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(12 * EDGE_SAMPLES, 3) points along the cube's edges in the tip frame."""
+    return (
+        cube_tip[CUBE_EDGES[:, 0], None, :] * (1 - _s)[None, :, None]
+        + cube_tip[CUBE_EDGES[:, 1], None, :] * _s[None, :, None]
+    ).reshape(-1, 3)
+
+
+_EDGE_POINTS_TIP = _edge_points(HAND_CUBE_TIP)
 
 
 def _runs(uv: np.ndarray, ok: np.ndarray) -> list[np.ndarray]:
@@ -53,17 +59,20 @@ def frame_annotations(
     *,
     kept: bool,
     reasons: list[str],
+    cube_tip: NDArray[np.float64] | None = None,
 ) -> dict:
     """Keyword arguments of ``SequenceWriter.write_image_annotations`` for one camera and frame.
 
     Args:
-        camera: the ``FisheyeCamera``.
+        camera: the camera model (``inspector.geometry.CameraModel``).
         T_cam_tip: (4, 4) tip pose in this camera.
         cam_label: this camera's entry of the ``/labels`` record (``box_xyxy``, ``tip_uv``, ...).
         kept, reasons: the frame's cleaning outcome (colours the cube; reasons are written).
+        cube_tip: (8, 3) cube corners in the tip frame, metres; None: ``HAND_CUBE_TIP``.
     """
     color = KEPT_COLOR if kept else DROPPED_COLOR
-    uv, valid = camera.project(se3_apply(T_cam_tip, _EDGE_POINTS_TIP))
+    edges = _EDGE_POINTS_TIP if cube_tip is None else _edge_points(np.asarray(cube_tip, float))
+    uv, valid = camera.project(se3_apply(T_cam_tip, edges))
     uv = uv.reshape(len(CUBE_EDGES), EDGE_SAMPLES, 2)
     valid = valid.reshape(len(CUBE_EDGES), EDGE_SAMPLES) & np.all(np.isfinite(uv), axis=-1)
     polylines = [

@@ -11,6 +11,9 @@ Rules, in the order they are reported:
 - ``reinit``: the ``reinit_frames`` (20) camera frames after tracking of either subject resumes
   from a loss; Vicon takes about 0.6 s to re-initialise and its poses meanwhile are wrong. A loss
   counts even when it fell between two camera frames.
+- ``not_visible`` (``NOT_VISIBLE``, not a paper rule; ``inspector import-hot3d`` only): the
+  dataset annotates the object as not visible in cam0 (``flag_frames``). ``REASONS`` holds the
+  paper's three, ``LABEL_REASONS`` all four.
 
 A frame may carry several reasons; it is kept when it carries none.
 """
@@ -23,17 +26,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "LABEL_REASONS",
     "MAX_RANGE_M",
+    "NOT_VISIBLE",
     "REASONS",
     "REINIT_FRAMES",
     "Cleaning",
     "TrackingTimeline",
     "clean_frames",
+    "flag_frames",
     "tracking_timeline",
 ]
 
 #: Reasons in report order.
 REASONS: tuple[str, ...] = ("out_of_range", "vicon_lost", "reinit")
+#: The reason ``inspector import-hot3d`` adds (not a paper rule): the object is not visible in cam0.
+NOT_VISIBLE = "not_visible"
+#: Every reason a ``/labels`` record may carry, in report order.
+LABEL_REASONS: tuple[str, ...] = (*REASONS, NOT_VISIBLE)
 MAX_RANGE_M = 1.0
 REINIT_FRAMES = 20
 
@@ -176,3 +186,16 @@ def clean_frames(
     reasons = [[r for r in REASONS if masks[r][i]] for i in range(n)]
     kept = ~(far | lost | reinit)
     return Cleaning(reasons=reasons, kept=kept, masks=masks)
+
+
+def flag_frames(cleaning: Cleaning, reason: str, mask: BoolArray) -> Cleaning:
+    """``cleaning`` with ``reason`` (one of ``LABEL_REASONS``) added to the frames where ``mask``.
+
+    The frames stay (flagged, never deleted); they are no longer kept.
+    """
+    if reason not in LABEL_REASONS:
+        raise ValueError(f"reason {reason!r}: expected one of {LABEL_REASONS}")
+    m = np.asarray(mask, dtype=bool)
+    masks = {**cleaning.masks, reason: m}
+    reasons = [[r for r in LABEL_REASONS if r in masks and masks[r][i]] for i in range(m.size)]
+    return Cleaning(reasons=reasons, kept=cleaning.kept & ~m, masks=masks)

@@ -40,6 +40,8 @@ __all__ = [
     "Boxes",
     "CubeProjection",
     "boxes_from_corners",
+    "cube_from_box",
+    "hand_cube_from_metadata",
     "orientation_from_keypoints",
     "project_points",
 ]
@@ -57,6 +59,31 @@ CUBE_EDGES: NDArray[np.int64] = np.array(
     [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1],
     dtype=np.int64,
 )
+
+
+def cube_from_box(lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """(8, 3) float64 corners of the box [lo, hi] (each (3,), metres) in ``HAND_CUBE_TIP``'s order
+    (index ``4 * ix + 2 * iy + iz``), so that ``CUBE_EDGES`` joins them."""
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    return np.array(list(itertools.product(*zip(lo, hi, strict=True))), dtype=np.float64)
+
+
+def hand_cube_from_metadata(labelling: object) -> FloatArray:
+    """The labelled sequence's hand cube: ``labelling.hand_cube_tip`` ((8, 3) metres, tip frame)
+    when the ``labelling`` metadata record holds a finite one, else ``HAND_CUBE_TIP``.
+
+    A labelled file states the cube its labels were computed with: the paper's hand cube for
+    ``inspector label``, an object's bounding box for ``inspector import-hot3d``.
+    """
+    value = labelling.get("hand_cube_tip") if isinstance(labelling, dict) else None
+    try:
+        cube = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return HAND_CUBE_TIP
+    if cube.shape != (8, 3) or not np.all(np.isfinite(cube)):
+        return HAND_CUBE_TIP
+    return cube
+
 
 #: (4, 3) float64 controller keypoints in the tip frame, metres (module docstring).
 TIP_KEYPOINTS: FloatArray = np.array(

@@ -50,6 +50,7 @@ __all__ = [
     "DeviceCamera",
     "cameras_from_hot3d_clip",
     "check_unit_quaternion",
+    "pose_from_wxyz_json",
     "read_rig",
     "rig_from_cameras",
 ]
@@ -111,6 +112,24 @@ def _translation(t: Any, *, path: Path, field: str) -> FloatArray:
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise InputError(f"expected 3 finite numbers (metres), got {t!r}", path=path, field=field)
     return arr
+
+
+def pose_from_wxyz_json(d: Any, *, path: Path, field: str) -> FloatArray:
+    """(4, 4) float64 from HOT3D's ``{"quaternion_wxyz": [w, x, y, z], "translation_xyz": [x, y,
+    z]}`` (metres), the quaternion checked to be unit (``check_unit_quaternion``)."""
+    if not isinstance(d, Mapping):
+        raise InputError("expected {quaternion_wxyz, translation_xyz}", path=path, field=field)
+    q = check_unit_quaternion(
+        _need(d, "quaternion_wxyz", path=path, field=f"{field}."),
+        path=path,
+        field=f"{field}.quaternion_wxyz",
+    )
+    t = _translation(
+        _need(d, "translation_xyz", path=path, field=f"{field}."),
+        path=path,
+        field=f"{field}.translation_xyz",
+    )
+    return T_from_q_wxyz_t(q, t)
 
 
 def _need(d: Any, key: str, *, path: Path, field: str) -> Any:
@@ -239,18 +258,12 @@ def _read_quest(path: Path, items: list[Any]) -> list[DeviceCamera]:
             field=f"{where}projectionParams",
             count=16,
         )
-        T = _need(c, "T_Device_Camera", path=path, field=where)
-        q = check_unit_quaternion(
-            _need(T, "quaternion_wxyz", path=path, field=f"{where}T_Device_Camera."),
+        T = pose_from_wxyz_json(
+            _need(c, "T_Device_Camera", path=path, field=where),
             path=path,
-            field=f"{where}T_Device_Camera.quaternion_wxyz",
+            field=f"{where}T_Device_Camera",
         )
-        t = _translation(
-            _need(T, "translation_xyz", path=path, field=f"{where}T_Device_Camera."),
-            path=path,
-            field=f"{where}T_Device_Camera.translation_xyz",
-        )
-        out.append(DeviceCamera(label, cam, T_from_q_wxyz_t(q, t)))
+        out.append(DeviceCamera(label, cam, T))
     return out
 
 
@@ -288,25 +301,17 @@ def cameras_from_hot3d_clip(obj: Any, *, path: Path) -> dict[str, tuple[DeviceCa
             field=f"{where}projection_params",
             count=16,
         )
-        poses = []
-        for key, name in (
-            ("T_device_from_camera", f"{where}T_device_from_camera"),
-            ("T_world_from_camera", f"{stream}.T_world_from_camera"),
-        ):
-            src = cal if key == "T_device_from_camera" else entry
-            T = _need(src, key, path=path, field=where if src is cal else f"{stream}.")
-            q = check_unit_quaternion(
-                _need(T, "quaternion_wxyz", path=path, field=f"{name}."),
-                path=path,
-                field=f"{name}.quaternion_wxyz",
-            )
-            t = _translation(
-                _need(T, "translation_xyz", path=path, field=f"{name}."),
-                path=path,
-                field=f"{name}.translation_xyz",
-            )
-            poses.append(T_from_q_wxyz_t(q, t))
-        out[str(stream)] = (DeviceCamera(label, cam, poses[0]), poses[1])
+        T_device_camera = pose_from_wxyz_json(
+            _need(cal, "T_device_from_camera", path=path, field=where),
+            path=path,
+            field=f"{where}T_device_from_camera",
+        )
+        T_world_camera = pose_from_wxyz_json(
+            _need(entry, "T_world_from_camera", path=path, field=f"{stream}."),
+            path=path,
+            field=f"{stream}.T_world_from_camera",
+        )
+        out[str(stream)] = (DeviceCamera(label, cam, T_device_camera), T_world_camera)
     return out
 
 

@@ -83,7 +83,7 @@ class CameraLabels:
 
     Attributes:
         T_cam_tip: (N, 4, 4) tip pose in this camera.
-        cube: projection of ``HAND_CUBE_TIP`` (N, 8).
+        cube: projection of the cube's corners (``HAND_CUBE_TIP`` or the caller's) (N, 8).
         boxes: 2D boxes (N).
         keypoints: projection of ``TIP_KEYPOINTS`` (N, 4); z in this camera.
         markers: projection of the CB markers (N, M) or None when their positions are unknown.
@@ -178,8 +178,10 @@ def _floats(a: np.ndarray) -> list[float | None]:
     return [float(v) if np.isfinite(v) else None for v in np.asarray(a, dtype=np.float64)]
 
 
-def _camera_labels(camera, T_cam_tip: FloatArray, markers_tip: FloatArray | None) -> CameraLabels:
-    cube = project_points(camera, T_cam_tip, HAND_CUBE_TIP)
+def _camera_labels(
+    camera, T_cam_tip: FloatArray, markers_tip: FloatArray | None, cube_tip: FloatArray
+) -> CameraLabels:
+    cube = project_points(camera, T_cam_tip, cube_tip)
     keypoints = project_points(camera, T_cam_tip, TIP_KEYPOINTS)
     markers = None if markers_tip is None else project_points(camera, T_cam_tip, markers_tip)
     tip_ok = keypoints.valid[:, 0] & camera.in_image(np.nan_to_num(keypoints.uv[:, 0]))
@@ -205,6 +207,7 @@ def compute_labels(
     markers_cb: FloatArray | None = None,
     max_range_m: float = 1.0,
     reinit_frames: int = 20,
+    cube_tip: FloatArray = HAND_CUBE_TIP,
 ) -> FrameLabels:
     """Labels N camera frames.
 
@@ -218,6 +221,8 @@ def compute_labels(
         timelines: tracking timelines of headset and controller (cleaning rules 2 and 3).
         markers_cb: (M, 3) CB marker positions in the cb frame, metres, or None.
         max_range_m, reinit_frames: cleaning parameters.
+        cube_tip: (8, 3) box corners in the tip frame, metres (``cube.HAND_CUBE_TIP``, or an
+            object's box from ``cube.cube_from_box``).
     """
     ts = np.asarray(timestamp_ns, dtype=np.int64)
     vicon_ns = calib.clock.vicon_from_camera(ts)
@@ -231,8 +236,9 @@ def compute_labels(
         m = np.asarray(markers_cb, dtype=np.float64).reshape(-1, 3)
         T_tip_cb = se3_inverse(calib.T_cb_tip)
         markers_tip = m @ T_tip_cb[:3, :3].T + T_tip_cb[:3, 3]
-    cam0 = _camera_labels(rig.cam0, T_cam0_tip, markers_tip)
-    cam1 = _camera_labels(rig.cam1, rig.T_cam1_cam0 @ T_cam0_tip, markers_tip)
+    cube_tip = np.asarray(cube_tip, dtype=np.float64)
+    cam0 = _camera_labels(rig.cam0, T_cam0_tip, markers_tip, cube_tip)
+    cam1 = _camera_labels(rig.cam1, rig.T_cam1_cam0 @ T_cam0_tip, markers_tip, cube_tip)
     cleaning = clean_frames(
         vicon_ns,
         np.linalg.norm(T_cam0_tip[:, :3, 3], axis=1),

@@ -41,7 +41,13 @@ from .cube import HAND_CUBE_TIP, TIP_KEYPOINTS
 from .labels import Calibrations, FrameLabels, compute_labels
 from .tip import TipResult
 
-__all__ = ["LABELLING_META", "LabelReport", "label_capture", "read_vicon"]
+__all__ = [
+    "LABELLING_META",
+    "LabelReport",
+    "label_capture",
+    "read_vicon",
+    "write_label_streams",
+]
 
 log = logging.getLogger(__name__)
 
@@ -251,27 +257,54 @@ def _write(
     ) as w:
         w.copy_metadata(reader)
         w.copy_messages(reader)
-        T_cam1_cam0 = se3_inverse(rig.T_cam0_cam1)
-        n = len(labels)
-        for i in range(n):
-            rec = labels.record(i)
-            ts = int(labels.timestamp_ns[i])
-            w.write_json(s.TOPIC_LABELS, ts, rec)
-            T0 = labels.T_cam0_tip[i]
-            kept = rec["kept"]
-            for cam, topic, T in (
+        write_label_streams(w, rig, labels, progress=progress)
+        w.add_metadata(LABELLING_META, report.metadata())
+
+
+def write_label_streams(
+    w: SequenceWriter,
+    rig,
+    labels: FrameLabels,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    cube_tip: np.ndarray | None = None,
+    extra: Callable[[int], dict[str, Any]] | None = None,
+) -> None:
+    """Writes ``/labels``, ``/cam0/annotations``, ``/cam1/annotations`` and ``/tf`` of every frame.
+
+    Args:
+        w: an open ``labelled`` writer.
+        rig: the sequence's stereo rig.
+        labels: the frames' labels.
+        progress: ``progress(done, total)``.
+        cube_tip: (8, 3) the cube the labels were computed with; None: ``HAND_CUBE_TIP``.
+        extra: optional fields added to frame i's ``/labels`` record.
+    """
+    T_cam1_cam0 = se3_inverse(rig.T_cam0_cam1)
+    n = len(labels)
+    for i in range(n):
+        rec = labels.record(i)
+        if extra is not None:
+            rec.update(extra(i))
+        ts = int(labels.timestamp_ns[i])
+        w.write_json(s.TOPIC_LABELS, ts, rec)
+        T0 = labels.T_cam0_tip[i]
+        kept = rec["kept"]
+        for k, (cam, topic, T) in enumerate(
+            (
                 (rig.cam0, s.TOPIC_CAM0_ANNOTATIONS, T0),
                 (rig.cam1, s.TOPIC_CAM1_ANNOTATIONS, T_cam1_cam0 @ T0),
-            ):
-                k = 0 if topic == s.TOPIC_CAM0_ANNOTATIONS else 1
-                w.write_image_annotations(
-                    topic,
-                    ts,
-                    **frame_annotations(cam, T, rec["cams"][k], kept=kept, reasons=rec["reasons"]),
-                )
-            w.write_transforms(
-                s.TOPIC_TF, ts, [("vicon", "cam0", labels.T_vicon_cam0[i]), ("cam0", "tip", T0)]
             )
-            if progress is not None:
-                progress(i + 1, n)
-        w.add_metadata(LABELLING_META, report.metadata())
+        ):
+            w.write_image_annotations(
+                topic,
+                ts,
+                **frame_annotations(
+                    cam, T, rec["cams"][k], kept=kept, reasons=rec["reasons"], cube_tip=cube_tip
+                ),
+            )
+        w.write_transforms(
+            s.TOPIC_TF, ts, [("vicon", "cam0", labels.T_vicon_cam0[i]), ("cam0", "tip", T0)]
+        )
+        if progress is not None:
+            progress(i + 1, n)

@@ -146,6 +146,11 @@ FRAME_LABEL = _obj(
         "T_cam0_tip": _T16,
         "T_vicon_cam0": _T16,
         "cams": {"type": "array", "items": _CAM_LABEL, "minItems": 2, "maxItems": 2},
+        "visibility": {
+            "type": ["array", "null"],
+            "items": {"type": "number"},
+            "description": "inspector import-hot3d (1.2): HOT3D's visible fraction in cam0, cam1",
+        },
     },
     ["frame_index", "timestamp_ns", "kept", "reasons", "T_cam0_tip", "cams"],
 )

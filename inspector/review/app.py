@@ -566,7 +566,9 @@ class ReviewApp:
             )
         scene.add_line_segments(
             "/gt_cube",
-            render.cube_segments(np.asarray(label["T_cam0_tip"], dtype=np.float64)),
+            render.cube_segments(
+                np.asarray(label["T_cam0_tip"], dtype=np.float64), src.hand_cube_tip
+            ),
             GT_STYLE.color,
             thickness=0.002,
         )
@@ -580,7 +582,10 @@ class ReviewApp:
         )
         if T_pred is not None:
             scene.add_line_segments(
-                "/pred_cube", render.cube_segments(T_pred), render.PRED, thickness=0.002
+                "/pred_cube",
+                render.cube_segments(T_pred, src.hand_cube_tip),
+                render.PRED,
+                thickness=0.002,
             )
         if pred is not None:
             scene.add_point_cloud(

@@ -20,8 +20,8 @@ from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import R_from_q_wxyz, se3_inverse
 from inspector.views.overlays import (
     HAND_CUBE_CORNERS_TIP,
-    HAND_CUBE_EDGES,
     box_strip,
+    cube_edge_indices,
     hand_cube_overlay,
 )
 from inspector.views.style import ERROR_COLOR, GT_STYLE, prediction_style
@@ -80,14 +80,18 @@ def pred_T_cam0_tip(
     return None, ""
 
 
-def cube_segments(T_cam0_tip: NDArray[np.floating]) -> NDArray[np.float32]:
+def cube_segments(
+    T_cam0_tip: NDArray[np.floating], corners_tip: NDArray[np.floating] = HAND_CUBE_CORNERS_TIP
+) -> NDArray[np.float32]:
     """(12, 2, 3) float32, metres, in cam0: the hand cube's edges at pose ``T_cam0_tip`` (4, 4).
 
-    The 3D scene's counterpart of the image overlay (the same cube, ``HAND_CUBE_CORNERS_TIP``).
+    The 3D scene's counterpart of the image overlay (the same cube: ``corners_tip``, (8, 3)
+    metres in the tip frame, the recording's ``RecordingSource.hand_cube_tip``).
     """
     T = np.asarray(T_cam0_tip, dtype=np.float64).reshape(4, 4)
-    corners = HAND_CUBE_CORNERS_TIP @ T[:3, :3].T + T[:3, 3]
-    return corners[HAND_CUBE_EDGES].astype(np.float32)
+    c = np.asarray(corners_tip, dtype=np.float64)
+    corners = c @ T[:3, :3].T + T[:3, 3]
+    return corners[cube_edge_indices(c)].astype(np.float32)
 
 
 def draw_overlays(
@@ -100,6 +104,7 @@ def draw_overlays(
     pred_box_xyxy: Sequence[float] | None = None,
     pred_q_cam0_tip_wxyz: Sequence[float] | None = None,
     thickness: int = 1,
+    corners_tip: NDArray[np.floating] = HAND_CUBE_CORNERS_TIP,
 ) -> NDArray[np.uint8]:
     """One fisheye image (H, W) uint8 with the GT and the predicted cube, box and tip drawn.
 
@@ -115,6 +120,7 @@ def draw_overlays(
         pred_tip_cam0_m: (3,) predicted tip in cam0, metres.
         pred_box_xyxy: (4,) predicted box in this camera, recording pixels.
         pred_q_cam0_tip_wxyz: (4,) predicted orientation in cam0, or None.
+        corners_tip: (8, 3) the cube, metres, tip frame (the recording's hand cube).
 
     Returns:
         (H, W, 3) uint8 RGB.
@@ -125,7 +131,7 @@ def draw_overlays(
     if label is not None:
         cams = label.get("cams") or []
         if camera is not None:
-            cube = hand_cube_overlay(camera, T_cam_tip(label, cam, rig))
+            cube = hand_cube_overlay(camera, T_cam_tip(label, cam, rig), corners_tip=corners_tip)
             for strip in cube.strips:
                 cv2.polylines(out, [_pts(strip)], False, GT, thickness, cv2.LINE_AA)
         if len(cams) > cam:
@@ -142,7 +148,7 @@ def draw_overlays(
     T_pred, _ = pred_T_cam0_tip(pred_tip_cam0_m, pred_q_cam0_tip_wxyz, label)
     if T_pred is not None and camera is not None:
         T_pred_cam = T_pred if cam == 0 else se3_inverse(rig.T_cam0_cam1) @ T_pred
-        for strip in hand_cube_overlay(camera, T_pred_cam).strips:
+        for strip in hand_cube_overlay(camera, T_pred_cam, corners_tip=corners_tip).strips:
             cv2.polylines(out, [_pts(strip)], False, PRED, thickness, cv2.LINE_AA)
     if pred_box_xyxy is not None and np.isfinite(np.asarray(pred_box_xyxy, float)).all():
         cv2.polylines(out, [_pts(box_strip(pred_box_xyxy))], True, PRED, thickness, cv2.LINE_AA)
@@ -288,7 +294,8 @@ def frame_overlays(
 
     Args:
         store: the review database.
-        src: the item's recording (``label(frame)``, ``pair(frame)``, ``rig``).
+        src: the item's recording (``label(frame)``, ``pair(frame)``, ``rig``, and
+            ``hand_cube_tip`` when it has one).
 
     Returns:
         (cam0, cam1) (H, W, 3) uint8 RGB images and the legend's Markdown.
@@ -314,6 +321,7 @@ def frame_overlays(
             rig=src.rig,
             pred_box_xyxy=boxes[c] if c < len(boxes) else None,
             pred_q_cam0_tip_wxyz=q,
+            corners_tip=getattr(src, "hand_cube_tip", HAND_CUBE_CORNERS_TIP),
         )
         for c in (0, 1)
     ]

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from inspector.errors import RecordingError
 from inspector.geometry.rig import StereoRig
+from inspector.labelling.cube import hand_cube_from_metadata
 from inspector.recording import SequenceReader
 
 LABELS_TOPIC = "/labels"
@@ -46,6 +47,12 @@ class RecordingSource:
     @property
     def rig(self) -> StereoRig:
         return self.reader.rig
+
+    @property
+    def hand_cube_tip(self) -> NDArray[np.float64]:
+        """(8, 3) the cube the labels were computed with, metres, tip frame (metadata
+        ``labelling.hand_cube_tip``: the paper's hand cube, or an imported object's box)."""
+        return hand_cube_from_metadata(self.reader.metadata.get("labelling"))
 
     def labels(self) -> list[dict[str, Any]]:
         with self._lock:

@@ -108,8 +108,21 @@ class SynthSummary:
 class SequenceSimulator:
     """Everything about one capture session, drawn from ``config.seed`` (see module docstring)."""
 
-    def __init__(self, config: SynthConfig) -> None:
+    def __init__(self, config: SynthConfig, *, rig: StereoRig | None = None) -> None:
+        """
+        Args:
+            config: what to simulate.
+            rig: the cameras to render with, of ``config.size`` (any ``CameraModel``s, e.g. a
+                real headset's Fisheye624 pair); None: the default Kannala-Brandt rig. cam0 keeps
+                the default mounting on the head (``default_T_headset_cam0``).
+        """
         config.validate()
+        if rig is not None and rig.cam0.size != tuple(config.size):
+            raise InputError(
+                f"rig is {rig.cam0.width}x{rig.cam0.height}, the configuration's size "
+                f"{config.size[0]}x{config.size[1]}",
+                field="rig",
+            )
         self.config = c = config
         self.user = get_user(c.user)
         self.controller = get_controller(c.controller)
@@ -140,7 +153,7 @@ class SequenceSimulator:
         names = list(_LIGHTING_WEIGHTS)
         pick = names[int(r_light.choice(len(names), p=list(_LIGHTING_WEIGHTS.values())))]
         self.lighting = get_lighting(c.lighting or pick)
-        self.rig: StereoRig = default_rig().scaled(*c.size)
+        self.rig: StereoRig = default_rig().scaled(*c.size) if rig is None else rig
         self.T_head_cam0 = default_T_headset_cam0()
         self.T_headset_cam0 = se3_inverse(T_HEAD_HEADSET) @ self.T_head_cam0
         self.T_cb_tip = self.controller.T_cb_tip

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from inspector.labelling.cube import HAND_CUBE_TIP
+
 __all__ = [
     "Detection",
     "FrameInput",
@@ -104,6 +106,8 @@ class SequenceInfo:
         num_frames: image pairs in the sequence.
         session: the ``session`` metadata (user, pattern, controller, lighting, ...).
         extra: any other metadata record worth showing (name -> mapping).
+        hand_cube_tip: (8, 3) float64 corners of the cube the labels were computed with, metres,
+            tip frame (the paper's hand cube, or an imported object's bounding box).
     """
 
     path: str
@@ -111,6 +115,7 @@ class SequenceInfo:
     num_frames: int
     session: Mapping[str, Any] = field(default_factory=dict)
     extra: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    hand_cube_tip: NDArray[np.float64] = field(default_factory=lambda: HAND_CUBE_TIP)
 
 
 @dataclass(frozen=True)

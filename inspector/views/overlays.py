@@ -206,9 +206,7 @@ def hand_cube_overlay(
     return CubeOverlay(tuple(strips), corners_uv, corners_valid)
 
 
-def unproject_uvz(
-    camera: CameraModel, uv: ArrayLike, z: ArrayLike
-) -> tuple[FloatArray, BoolArray]:
+def unproject_uvz(camera: CameraModel, uv: ArrayLike, z: ArrayLike) -> tuple[FloatArray, BoolArray]:
     """3D points from pixels and depth along the optical axis (the model's (u, v, z) output).
 
     The point lies on the pixel's fisheye bearing, at camera-frame z coordinate ``z``.

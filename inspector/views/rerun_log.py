@@ -41,7 +41,7 @@ from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import se3_apply
 
 from .inputs import FrameInput, PredictionSource, SequenceInfo
-from .overlays import HAND_CUBE_CORNERS_TIP, HAND_CUBE_EDGES
+from .overlays import HAND_CUBE_CORNERS_TIP, cube_edge_indices
 from .rerun_columns import FrameBlock
 from .rerun_static import calibration_markdown, log_series_styles, sequence_markdown
 from .scene import (
@@ -91,8 +91,6 @@ _SCALAR_BATCH = 256
 _IMAGE_BLOCK_FRAMES = 32
 _BLOCK_FRAMES = 256
 _RECT_JPEG_QUALITY = 85
-#: (12, 2, 3) hand-cube edges in the tip frame, metres.
-_CUBE_EDGES_TIP = HAND_CUBE_CORNERS_TIP[HAND_CUBE_EDGES]
 
 
 def _media_type(data: bytes) -> str:
@@ -186,8 +184,12 @@ class SequenceLogger:
         self._block = FrameBlock(rec, size=_BLOCK_FRAMES)
         self._image_block = FrameBlock(rec, size=_IMAGE_BLOCK_FRAMES)
         self._styled_paths: set[str] = set()
+        #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
+        self.corners_tip = HAND_CUBE_CORNERS_TIP if info is None else info.hand_cube_tip
         self._hand_cube = rr.LineStrips3D(
-            _CUBE_EDGES_TIP, colors=_rgb(GT_STYLE.color), radii=0.0015
+            self.corners_tip[cube_edge_indices(self.corners_tip)],
+            colors=_rgb(GT_STYLE.color),
+            radii=0.0015,
         )
         self._headset_body = rr.Boxes3D(
             half_sizes=[0.09, 0.05, 0.06], colors=[120, 120, 140], radii=0.001
@@ -298,7 +300,11 @@ class SequenceLogger:
         self._block.start_frame(frame.index, t_ns)
         self._image_block.start_frame(frame.index, t_ns)
         scene = build_frame_scene(
-            frame, self.rig, self.sources, samples_per_edge=self.samples_per_edge
+            frame,
+            self.rig,
+            self.sources,
+            samples_per_edge=self.samples_per_edge,
+            corners_tip=self.corners_tip,
         )
         self._paths = set()
         self._log_images(frame)

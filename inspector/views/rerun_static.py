@@ -84,12 +84,7 @@ def calibration_markdown(rig: StereoRig, rectified: PinholeCamera | None) -> str
     """The text panel's calibration page: both fisheye models, extrinsics, rectified view."""
     lines = ["# Calibration", ""]
     for name, cam in (("cam0", rig.cam0), ("cam1", rig.cam1)):
-        k = ", ".join(f"{v:.5f}" for v in cam.k)
-        lines.append(
-            f"- **{name}** Kannala–Brandt {cam.width}x{cam.height}: fx {cam.fx:.2f}, "
-            f"fy {cam.fy:.2f}, cx {cam.cx:.2f}, cy {cam.cy:.2f}, k [{k}], "
-            f"theta_max {np.degrees(cam.theta_max):.1f} deg"
-        )
+        lines.append(f"- **{name}** {cam.describe()}")
     T = rig.T_cam0_cam1
     lines.append(f"- baseline {rig.baseline_m * 1000:.1f} mm")
     lines += ["", "`T_cam0_cam1` =", "```", np.array2string(T, precision=5), "```"]

@@ -20,7 +20,7 @@ from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import R_from_q_xyzw, rotation_angle, se3, se3_apply
 
 from .inputs import Detection, FrameInput, Prediction, PredictionSource
-from .overlays import CubeOverlay, hand_cube_overlay, unproject_uvz
+from .overlays import HAND_CUBE_CORNERS_TIP, CubeOverlay, hand_cube_overlay, unproject_uvz
 from .style import GT_STYLE, LayerStyle, prediction_style
 
 __all__ = [
@@ -204,7 +204,11 @@ def _arr(value: Any, shape: tuple[int, ...]) -> FloatArray | None:
 
 
 def _gt_overlays(
-    label: Mapping[str, Any], rig: StereoRig, T_cam0_tip: FloatArray | None, samples: int
+    label: Mapping[str, Any],
+    rig: StereoRig,
+    T_cam0_tip: FloatArray | None,
+    samples: int,
+    corners_tip: FloatArray,
 ) -> tuple[Overlay2D, Overlay2D]:
     cams = list(label.get("cams") or [])
     out = []
@@ -213,13 +217,16 @@ def _gt_overlays(
         cube = None
         if T_cam0_tip is not None:
             T_cam_tip = T_cam0_tip if i == 0 else rig.T_cam1_cam0 @ T_cam0_tip
-            cube = hand_cube_overlay(camera, T_cam_tip, samples_per_edge=samples)
+            cube = hand_cube_overlay(
+                camera, T_cam_tip, samples_per_edge=samples, corners_tip=corners_tip
+            )
         kp = c.get("keypoints_uvz")
         kp_uv = None
         if kp:
             kp_arr = np.asarray(kp, dtype=np.float64)
             if kp_arr.ndim == 2 and kp_arr.shape[1] >= 2:
-                kp_uv = kp_arr[:, :2]
+                # A keypoint the camera cannot project is stored as null: leave it out.
+                kp_uv = kp_arr[np.all(np.isfinite(kp_arr[:, :2]), axis=1), :2]
         out.append(
             Overlay2D(
                 GT_STYLE,
@@ -330,6 +337,7 @@ def build_frame_scene(
     *,
     samples_per_edge: int = 32,
     cube: bool = True,
+    corners_tip: FloatArray = HAND_CUBE_CORNERS_TIP,
 ) -> FrameScene:
     """Computes the overlays, poses and metrics of one frame.
 
@@ -339,6 +347,8 @@ def build_frame_scene(
         sources: the prediction files.
         samples_per_edge: hand-cube edge resolution.
         cube: project the hand cube (False when only poses and metrics are wanted).
+        corners_tip: (8, 3) the cube's corners in the tip frame, metres (the sequence's
+            ``SequenceInfo.hand_cube_tip``).
 
     Returns:
         The frame's scene.
@@ -346,7 +356,11 @@ def build_frame_scene(
     label = frame.label
     T_cam0_tip = _maybe_T(label.get("T_cam0_tip"), "T_cam0_tip") if label else None
     T_vicon_cam0 = _maybe_T(label.get("T_vicon_cam0"), "T_vicon_cam0") if label else None
-    gt = _gt_overlays(label, rig, T_cam0_tip if cube else None, samples_per_edge) if label else None
+    gt = (
+        _gt_overlays(label, rig, T_cam0_tip if cube else None, samples_per_edge, corners_tip)
+        if label
+        else None
+    )
     preds = []
     for i, (source, pred) in enumerate(zip(sources, frame.predictions, strict=False)):
         style = prediction_style(i, source.name)

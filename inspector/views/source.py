@@ -20,6 +20,7 @@ import numpy as np
 from inspector.errors import InputError, RecordingError
 from inspector.geometry.conventions import T_from_list
 from inspector.geometry.rig import StereoRig
+from inspector.labelling.cube import hand_cube_from_metadata
 from inspector.recording import schema as s
 
 from .inputs import FrameInput, Prediction, PredictionSource, SequenceInfo
@@ -150,6 +151,8 @@ class SequenceSource:
             self.sources.append(self._check_prediction(p))
         meta = sequence.metadata
         self.T_headset_cam0 = self._handeye(meta)
+        #: (8, 3) the cube the labels were computed with (metadata ``labelling.hand_cube_tip``).
+        self.hand_cube_tip = hand_cube_from_metadata(meta.get("labelling"))
 
     # ------------------------------------------------------------------------------------
 
@@ -223,6 +226,7 @@ class SequenceSource:
             num_frames=self.num_frames,
             session=dict(meta.get(s.META_SESSION) or {}),
             extra=extra,
+            hand_cube_tip=self.hand_cube_tip,
         )
 
     def _records(self, reader: _Reader, topic: str, start_ns: int) -> Iterator[tuple[int, dict]]:

@@ -31,7 +31,7 @@ from inspector.geometry.transforms import se3_apply
 from .draw import DrawLayers, draw_camera
 from .inputs import FrameInput, PredictionSource, SequenceInfo
 from .net import check_port_free
-from .overlays import HAND_CUBE_CORNERS_TIP, HAND_CUBE_EDGES
+from .overlays import cube_edge_indices
 from .scene import FrameScene, build_frame_scene, predicted_tip
 from .style import ERROR_COLOR, GT_STYLE, prediction_style
 from .summary import ErrorSummary
@@ -118,6 +118,8 @@ class ViserApp:
         check_port_free(host, port, what="--port")
         self.source = source
         self.rig = source.rig
+        #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
+        self.corners_tip = source.info().hand_cube_tip
         self.sources: Sequence[PredictionSource] = list(source.sources)
         self.styles = [prediction_style(i, s.name) for i, s in enumerate(self.sources)]
         self.num_frames = source.num_frames
@@ -199,7 +201,7 @@ class ViserApp:
             "/world/headset", axes_length=0.08, axes_radius=0.003, visible=False
         )
         self.h_tip = sc.add_frame("/world/cam0/tip", axes_length=0.04, axes_radius=0.0015)
-        edges = HAND_CUBE_CORNERS_TIP[HAND_CUBE_EDGES]
+        edges = self.corners_tip[cube_edge_indices(self.corners_tip)]
         self.h_cube = sc.add_line_segments(
             "/world/cam0/tip/hand_cube", edges, GT_STYLE.color, thickness=0.0015
         )
@@ -324,7 +326,7 @@ class ViserApp:
             lines.append(f"- predictions: **{s.name}** ({s.variant})")
         cam = self.rig.cam0
         lines.append(
-            f"- cam0: fx {cam.fx:.1f}, cx {cam.cx:.1f}, cy {cam.cy:.1f}, "
+            f"- cam0: {cam.model}, fx {cam.fx:.1f}, cx {cam.cx:.1f}, cy {cam.cy:.1f}, "
             f"theta_max {np.degrees(cam.theta_max):.0f} deg; baseline "
             f"{self.rig.baseline_m * 1000:.0f} mm"
         )
@@ -418,7 +420,7 @@ class ViserApp:
 
     def _show(self, i: int) -> None:
         frame = self.source.frame(i)
-        scene = build_frame_scene(frame, self.rig, self.sources)
+        scene = build_frame_scene(frame, self.rig, self.sources, corners_tip=self.corners_tip)
         layers = self._layers()
         images = [
             draw_camera(frame.images[c], scene, c, layers) if frame.images[c] is not None else None
