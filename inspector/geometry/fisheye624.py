@@ -64,8 +64,9 @@ MIN_RADIAL_SLOPE = 0.2
 COVER_MARGIN_RAD = float(np.radians(1.0))
 
 _NEWTON_ITERATIONS = 20
-_NEWTON_STEP_TOL = 1e-10
-_CONVERGED_RESIDUAL = 1e-9
+_NEWTON_STEP_TOL = 1e-7
+#: A point whose last Newton step is larger did not converge (unproject flags it invalid).
+_CONVERGED_STEP = 1e-6
 _PARAM_LAYOUT = "f, cx, cy, k0..k5, p0, p1, s0..s3"
 
 
@@ -299,26 +300,36 @@ class Fisheye624Camera(FisheyeBase):
     def _undistort(
         self, ux: FloatArray, uy: FloatArray
     ) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """Inverts the tangential + thin-prism map by Newton's method: (xr, yr, converged)."""
+        """Inverts the tangential + thin-prism map by Newton's method: (xr, yr, converged).
+
+        Starts from one fixed-point step (x0 = u - (D(u) - u)), then takes Newton steps with the
+        closed-form 2x2 derivative. The map is the identity plus terms of order |p|, |s| (~1e-3),
+        so Newton's error after a step e is below ~0.1 e²: a step under ``_NEWTON_STEP_TOL``
+        (1e-7) leaves an error near 1e-15, and two steps usually get there.
+        """
         finite = np.isfinite(ux) & np.isfinite(uy)
         tu = np.where(finite, ux, 0.0)
         tv = np.where(finite, uy, 0.0)
-        xr, yr = tu.copy(), tv.copy()
+        p, s = self.p, self.s
+        d0x, d0y = _distort(tu, tv, p, s)
+        xr = 2.0 * tu - d0x
+        yr = 2.0 * tv - d0y
+        step = np.full(tu.shape, np.inf)
         for _ in range(_NEWTON_ITERATIONS):
-            fx, fy = _distort(xr, yr, self.p, self.s)
+            fx, fy = _distort(xr, yr, p, s)
             fx -= tu
             fy -= tv
-            a, b, c, d = _distort_jacobian(xr, yr, self.p, self.s)
+            a, b, c, d = _distort_jacobian(xr, yr, p, s)
             det = a * d - b * c
             det = np.where(np.abs(det) > 1e-12, det, 1e-12)
             dx = (d * fx - b * fy) / det
             dy = (a * fy - c * fx) / det
             xr -= dx
             yr -= dy
-            if dx.size == 0 or max(np.max(np.abs(dx)), np.max(np.abs(dy))) < _NEWTON_STEP_TOL:
+            step = np.maximum(np.abs(dx), np.abs(dy))
+            if step.size == 0 or float(step.max()) < _NEWTON_STEP_TOL:
                 break
-        fx, fy = _distort(xr, yr, self.p, self.s)
-        ok = finite & (np.hypot(fx - tu, fy - tv) < _CONVERGED_RESIDUAL)
+        ok = finite & (step < _CONVERGED_STEP)
         return np.where(finite, xr, np.nan), np.where(finite, yr, np.nan), ok
 
     def unproject(self, uv: ArrayLike) -> tuple[FloatArray, BoolArray]:

@@ -271,3 +271,22 @@ def test_quest3_clip(tmp_path: Path) -> None:
         assert len(labs) == 2 and r.frame(1).image0.shape == (1024, 1280)
     for i, rec in enumerate(labs):
         np.testing.assert_allclose(T_from_list(rec["T_cam0_tip"]), clip.T_cam0_tip[i], atol=1e-9)
+
+
+def test_glb_and_flag_frames_units(tmp_path: Path) -> None:
+    from inspector.errors import InputError
+    from inspector.labelling.cleaning import clean_frames, flag_frames, tracking_timeline
+
+    bad = tmp_path / "x.glb"
+    bad.write_bytes(b"not a model at all, just bytes")
+    with pytest.raises(InputError, match="not a binary glTF"):
+        glb_bounding_box(bad)
+    t = np.arange(10, dtype=np.int64) * 1000
+    c = clean_frames(t, np.full(10, 0.5), [tracking_timeline(t)], reinit_frames=0)
+    mask = np.zeros(10, bool)
+    mask[[2, 3]] = True
+    f = flag_frames(c, "not_visible", mask)
+    assert f.reasons[2] == ["not_visible"] and not f.kept[2] and f.kept[4]
+    assert f.counts()["not_visible"] == 2 and f.counts()["kept"] == 8
+    with pytest.raises(ValueError, match="reason"):
+        flag_frames(c, "blurry", mask)
