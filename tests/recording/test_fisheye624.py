@@ -128,3 +128,13 @@ def test_a_newer_major_version_in_either_form_is_refused(tmp_path: Path) -> None
     for text in ('"2.0"', "2.0"):
         with pytest.raises(FormatVersionError, match="upgrade"):
             SequenceReader(_legacy_file(tmp_path / "v2.mcap", text))
+
+
+def test_the_committed_1_0_sample_still_reads() -> None:
+    sample = Path(__file__).resolve().parents[2] / "recordings" / "sample.mcap"
+    with open(sample, "rb") as fh:
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    assert meta["hmd_inspector"]["format_version"] == "1.0"  # the bare form of older writers
+    with SequenceReader(sample) as r:
+        assert r.format_version == "1.0" and r.rig.models == ("kannala_brandt", "kannala_brandt")
+        assert r.num_frames == 60
