@@ -156,7 +156,7 @@ def _good_label() -> dict:
         (lambda r: r["T_cam0_tip"].__setitem__(3, float("nan")), "T_cam0_tip[3]", "finite"),
         (lambda r: r["cams"][1].update(tip_z=float("inf")), "cams[1].tip_z", "finite"),
         (lambda r: r["cams"][0].update(tip_uv=[1.0, float("nan")]), "cams[0].tip_uv[1]", "finite"),
-        (lambda r: r["cams"][0].update(box_xyxy=[1.0, 2.0, None, 4.0]), "cams[0].box_xyxy[2]", "null"),
+        (lambda r: r["cams"][0].update(box_xyxy=[1, 2, None, 4]), "cams[0].box_xyxy[2]", "null"),
         (lambda r: r["cams"][0].update(tip_uv="12,3"), "cams[0].tip_uv", "list"),
         (lambda r: r.update(kept="yes"), "kept", "true or false"),
         (lambda r: r.update(frame_index=-1), "frame_index", ">= 0"),
