@@ -20,6 +20,7 @@ from inspector.errors import InputError
 from inspector.geometry.conventions import T_from_list
 from inspector.geometry.rig import StereoRig
 from inspector.recording import schema as s
+from inspector.recording.pairing import check_predictions_for
 from inspector.recording.records import FrameLabel, PredictionFrame
 
 from .inputs import FrameInput, PredictionSource, SequenceInfo
@@ -27,9 +28,6 @@ from .inputs import FrameInput, PredictionSource, SequenceInfo
 __all__ = ["SequenceSource", "parse_frame_range"]
 
 log = logging.getLogger(__name__)
-
-#: Share of a prediction file's timestamps that must be frames of the sequence.
-_MIN_MATCH = 0.99
 
 
 class _Reader(Protocol):  # the part of SequenceReader used here
@@ -158,34 +156,7 @@ class SequenceSource:
     # ------------------------------------------------------------------------------------
 
     def _check_prediction(self, pred: _Reader) -> PredictionSource:
-        seq = self.sequence
-        if pred.kind != "predictions":
-            raise InputError(
-                f"is a {pred.kind!r} recording, not a predictions file (made by inspector predict)",
-                path=pred.path,
-            )
-        meta = dict(pred.metadata.get(s.META_PREDICTION) or {})
-        seq_id = meta.get("sequence_id")
-        if seq_id is not None and seq_id != seq.sequence_id:
-            raise InputError(
-                f"predictions are for sequence {seq_id}, but {seq.path.name} is sequence "
-                f"{seq.sequence_id}: pass the prediction file made for this sequence",
-                path=pred.path,
-                field="prediction.sequence_id",
-            )
-        if not pred.has_topic(s.TOPIC_PRED_FRAME):
-            raise InputError("has no predictions", path=pred.path, topic=s.TOPIC_PRED_FRAME)
-        times = pred.message_times_ns(s.TOPIC_PRED_FRAME)
-        matched = np.isin(times, self.timestamps_ns)
-        if len(times) and matched.mean() < _MIN_MATCH:
-            k = int(np.flatnonzero(~matched)[0])
-            raise InputError(
-                f"{int((~matched).sum())} of {len(times)} prediction timestamps are not frames of "
-                f"{seq.path.name} (first: {int(times[k])} ns); the file was made for another "
-                "sequence or another version of it",
-                path=pred.path,
-                topic=s.TOPIC_PRED_FRAME,
-            )
+        meta = check_predictions_for(pred, self.sequence, self.timestamps_ns)
         name = str(meta.get("model") or pred.path.stem.split(".pred-")[-1])
         names = {src.name for src in self.sources}
         base, k = name, 1
