@@ -27,11 +27,15 @@ from numpy.typing import NDArray
 from inspector.errors import RecordingError
 
 __all__ = [
+    "TRACK_MODES",
+    "TRACK_MOTIONS",
+    "TRACK_STATUSES",
     "CameraLabel",
     "Detection",
     "FrameLabel",
     "PredictionFrame",
     "RecordFieldError",
+    "TrackInfo",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -134,6 +138,23 @@ def _transform(value: Any, name: str) -> FloatArray:
     ):
         raise RecordFieldError(name, "expected a rigid transform (rotation and translation)")
     return T
+
+
+#: Largest asymmetry of a stored covariance, relative to its largest entry.
+COV_SYMMETRY_TOL = 1e-6
+
+
+def _optional_covariance(value: Any, name: str) -> FloatArray | None:
+    """``null`` or a (3, 3) symmetric matrix of finite numbers with a non-negative diagonal."""
+    if value is None:
+        return None
+    C = _array(value, (3, 3), name, nullable_items=False)
+    scale = max(float(np.abs(C).max()), 1e-300)
+    if np.abs(C - C.T).max() > COV_SYMMETRY_TOL * scale or np.any(np.diag(C) < 0):
+        raise RecordFieldError(
+            name, "expected a covariance (3x3, symmetric, non-negative diagonal)"
+        )
+    return C
 
 
 def _optional_transform(value: Any, name: str) -> FloatArray | None:
@@ -456,6 +477,10 @@ class Detection:
         tip_cam0_xyz: (3,) float64 lifted tip in cam0, metres, or None.
         q_cam0_tip_xyzw: (4,) float64 lifted orientation of the tip in cam0, or None.
         ypr_cam0_tip: (3,) float64 its yaw, pitch, roll, rad, or None.
+        tip_cov_cam0: (3, 3) float64 covariance of ``tip_cam0_xyz``, m², or None (tracks only,
+            ``inspector track``).
+        rot_cov_cam0: (3, 3) float64 covariance of the orientation error ``dtheta`` in cam0
+            (``R = Exp(dtheta) R_est``), rad², or None (tracks only).
     """
 
     score: float
@@ -471,6 +496,8 @@ class Detection:
     tip_cam0_xyz: FloatArray | None = None
     q_cam0_tip_xyzw: FloatArray | None = None
     ypr_cam0_tip: FloatArray | None = None
+    tip_cov_cam0: FloatArray | None = None
+    rot_cov_cam0: FloatArray | None = None
 
     @classmethod
     def from_json(cls, obj: Any, prefix: str = "detections[]") -> Detection:
@@ -516,6 +543,8 @@ class Detection:
                 d.get("q_cam0_tip_xyzw"), (4,), f"{prefix}.q_cam0_tip_xyzw"
             ),
             ypr_cam0_tip=_optional_array(d.get("ypr_cam0_tip"), (3,), f"{prefix}.ypr_cam0_tip"),
+            tip_cov_cam0=_optional_covariance(d.get("tip_cov_cam0"), f"{prefix}.tip_cov_cam0"),
+            rot_cov_cam0=_optional_covariance(d.get("rot_cov_cam0"), f"{prefix}.rot_cov_cam0"),
         )
 
     def fields_json(self) -> dict[str, Any]:
@@ -536,7 +565,7 @@ class Detection:
 
     def to_json(self) -> dict[str, Any]:
         """The ``detections[k]`` JSON object (recordings/README.md)."""
-        return {
+        out = {
             "score": float(self.score),
             "box_xyxy": None if self.box_xyxy is None else _json_floats(self.box_xyxy),
             "anchor_index": None if self.anchor_index is None else int(self.anchor_index),
@@ -548,6 +577,90 @@ class Detection:
             ),
             "ypr_cam0_tip": None if self.ypr_cam0_tip is None else _json_floats(self.ypr_cam0_tip),
         }
+        # Written only by tracks: a model's detections keep the 1.0 layout exactly.
+        if self.tip_cov_cam0 is not None:
+            out["tip_cov_cam0"] = _json_floats(self.tip_cov_cam0)
+        if self.rot_cov_cam0 is not None:
+            out["rot_cov_cam0"] = _json_floats(self.rot_cov_cam0)
+        return out
+
+
+#: Per-frame states of a track (``inspector.tracking.result`` says what each means).
+TRACK_STATUSES = ("waiting", "initialised", "updated", "gated", "missed", "reinit", "lost")
+#: ``causal``: each frame from the frames before it only; ``smoothed``: from the whole sequence.
+TRACK_MODES = ("causal", "smoothed")
+#: The motion model that carried the state to the frame.
+TRACK_MOTIONS = ("imu", "constant_velocity")
+
+
+@dataclass(frozen=True, eq=False)
+class TrackInfo:
+    """The tracker's account of one frame (``track`` of ``hmd.Prediction``, tracks only).
+
+    Attributes:
+        status: one of ``TRACK_STATUSES``: ``updated`` (a detection was fused), ``gated`` (the
+            frame's detections were outliers), ``missed`` (no detection), ``initialised`` /
+            ``reinit`` (the track starts / restarts here), ``waiting`` / ``lost`` (no pose).
+        mode: ``causal`` or ``smoothed``.
+        motion: ``imu`` or ``constant_velocity``.
+        detection_index: index of the source frame's detection that was associated (fused, or
+            nearest when gated), or None.
+        mahalanobis_d2: its squared Mahalanobis distance to the prediction, or None.
+        since_update_s: seconds since a detection was last fused, or None without a track.
+    """
+
+    status: str
+    mode: str = "causal"
+    motion: str = "imu"
+    detection_index: int | None = None
+    mahalanobis_d2: float | None = None
+    since_update_s: float | None = None
+
+    @classmethod
+    def from_json(cls, obj: Any, prefix: str = "track") -> TrackInfo:
+        """Parses the ``track`` object.
+
+        Raises:
+            RecordFieldError: a field is missing, malformed or not one of its values.
+        """
+        t = _mapping(obj, prefix)
+
+        def choice(key: str, allowed: tuple[str, ...], default: str | None = None) -> str:
+            v = t.get(key, default) if default is not None else _require(t, key, f"{prefix}.")
+            if v not in allowed:
+                raise RecordFieldError(
+                    f"{prefix}.{key}", f"expected one of {', '.join(allowed)}, got {_show(v)}"
+                )
+            return str(v)
+
+        det = t.get("detection_index")
+        d2 = t.get("mahalanobis_d2")
+        since = t.get("since_update_s")
+        return cls(
+            status=choice("status", TRACK_STATUSES),
+            mode=choice("mode", TRACK_MODES, "causal"),
+            motion=choice("motion", TRACK_MOTIONS, "imu"),
+            detection_index=None
+            if det is None
+            else _int(det, f"{prefix}.detection_index", minimum=0),
+            mahalanobis_d2=None if d2 is None else _number(d2, f"{prefix}.mahalanobis_d2"),
+            since_update_s=None if since is None else _number(since, f"{prefix}.since_update_s"),
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``track`` JSON object (recordings/README.md, "Tracks")."""
+        return {
+            "status": self.status,
+            "mode": self.mode,
+            "motion": self.motion,
+            "detection_index": self.detection_index,
+            "mahalanobis_d2": _scalar(self.mahalanobis_d2)
+            if self.mahalanobis_d2 is not None
+            else None,
+            "since_update_s": _scalar(self.since_update_s)
+            if self.since_update_s is not None
+            else None,
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -558,11 +671,13 @@ class PredictionFrame:
         frame_index: index of the image pair in the sequence.
         timestamp_ns: the frame's camera-clock time (the message's log time).
         detections: top-k after NMS by decreasing score; ``detections[0]`` is the prediction.
+        track: the tracker's account of the frame (``inspector track`` files), or None.
     """
 
     frame_index: int
     timestamp_ns: int
     detections: tuple[Detection, ...] = ()
+    track: TrackInfo | None = None
 
     @property
     def best(self) -> Detection | None:
@@ -603,10 +718,12 @@ class PredictionFrame:
             ts = o.get("timestamp_ns", timestamp_ns)
             if ts is None:
                 raise RecordFieldError("timestamp_ns", "missing (required by the format)")
+            track = o.get("track")
             return cls(
                 frame_index=_int(_require(o, "frame_index"), "frame_index", minimum=0),
                 timestamp_ns=_int(ts, "timestamp_ns", minimum=0),
                 detections=tuple(sorted(parsed, key=lambda d: -d.score)),
+                track=None if track is None else TrackInfo.from_json(track),
             )
         except RecordFieldError as exc:
             raise _wrap(exc, path=path, topic=topic, frame=frame) from None
@@ -628,4 +745,6 @@ class PredictionFrame:
         for key in ("tip_cam0_xyz", "q_cam0_tip_xyzw", "ypr_cam0_tip"):
             rec[key] = top[key] if top else None
         rec["detections"] = dets
+        if self.track is not None:
+            rec["track"] = self.track.to_json()
         return rec
