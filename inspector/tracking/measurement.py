@@ -1,0 +1,106 @@
+"""A detection as a measurement of the tip: a 3D point with its covariance in the ray frame.
+
+A stereo detection carries two independent depths of the tip along cam0's line of sight ``b``:
+
+- the network's: its lifted tip ``p_net = b(u0, v0) z0 / b_z`` (``Candidate.tip_cam0``), whose
+  error is large, heavy-tailed and slowly varying (it stays biased for seconds);
+- the stereo one: the triangulation of its own two tip pixels ``(u0, v0)``, ``(u1, v1)`` with
+  the rig, whose error grows with the square of the range (disparity) but is nearly
+  independent of the network's.
+
+The measurement keeps ``p_net``'s direction (both points share ``(u0, v0)``, so their lateral
+errors are the same error and are not averaged) and takes the inverse-variance mean of the two
+depths along it::
+
+    d = (d_net / s_net² + d_st / s_st²) / (1 / s_net² + 1 / s_st²),   s² = 1 / (1/s_net² + 1/s_st²)
+    s_net = depth_m + depth_per_m * range,   s_st = stereo_per_m2 * range²
+
+The covariance is ``s_lat² (I - b b^T) + s² b b^T`` with ``s_lat = lateral_rad * range``. The
+stereo depth is left out when the variant gives no cam1 pixel, when the rays miss each other by
+more than ``stereo_max_gap_m`` (a wrong cam1 pixel) or when ``stereo_per_m2`` is 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from inspector.geometry.rig import StereoRig
+
+from .inputs import Candidate
+from .params import TrackerParams
+
+__all__ = ["Measurement", "measurements", "ray_covariance"]
+
+FloatArray = NDArray[np.float64]
+
+_I3 = np.eye(3)
+
+
+def ray_covariance(p: FloatArray, sigma_lateral_m: float, sigma_along_m: float) -> FloatArray:
+    """(3, 3) covariance, m², of a point ``p`` (3,) in cam0: ``sigma_lateral_m`` across the line
+    of sight from cam0's origin, ``sigma_along_m`` along it."""
+    b = p / max(float(np.sqrt(p @ p)), 1e-9)
+    lat2 = sigma_lateral_m * sigma_lateral_m
+    return lat2 * _I3 + (sigma_along_m * sigma_along_m - lat2) * (b[:, None] * b[None, :])
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """One candidate as a measurement.
+
+    Attributes:
+        candidate: the detection.
+        z: (3,) float64 measured tip in cam0, metres.
+        R: (3, 3) float64 its noise covariance, m².
+        stereo: the stereo depth took part.
+    """
+
+    candidate: Candidate
+    z: FloatArray
+    R: FloatArray
+    stereo: bool
+
+
+def measurements(
+    candidates: Sequence[Candidate], params: TrackerParams, rig: StereoRig | None = None
+) -> list[Measurement]:
+    """The measurements of a frame's candidates (module docstring).
+
+    Args:
+        candidates: the frame's usable detections.
+        params: ``lateral_rad``, ``depth_m``, ``depth_per_m``, ``stereo_per_m2``,
+            ``stereo_max_gap_m``.
+        rig: the stereo rig (pixels of the candidates' ``tip_uv``); None: no stereo depth.
+    """
+    if not candidates:
+        return []
+    stereo_depth = np.full(len(candidates), np.nan)
+    pairs = [k for k, c in enumerate(candidates) if c.tip_uv0 is not None and c.tip_uv1 is not None]
+    if rig is not None and params.stereo_per_m2 > 0 and pairs:
+        uv0 = np.array([candidates[k].tip_uv0 for k in pairs])
+        uv1 = np.array([candidates[k].tip_uv1 for k in pairs])
+        tri = rig.triangulate(uv0, uv1)
+        for j, k in enumerate(pairs):
+            if tri.valid[j] and tri.residual_m[j] <= params.stereo_max_gap_m:
+                p = candidates[k].tip_cam0
+                b = p / np.linalg.norm(p)
+                stereo_depth[k] = float(tri.points[j] @ b)
+    out = []
+    for k, c in enumerate(candidates):
+        p = c.tip_cam0
+        rng = float(np.sqrt(p @ p))
+        s_net = params.depth_m + params.depth_per_m * rng
+        z, s = p, s_net
+        used = bool(np.isfinite(stereo_depth[k]))
+        if used:
+            s_st = params.stereo_per_m2 * rng * rng
+            w_net, w_st = 1.0 / s_net**2, 1.0 / s_st**2
+            d = (rng * w_net + stereo_depth[k] * w_st) / (w_net + w_st)
+            z = p * (d / rng)
+            s = float(np.sqrt(1.0 / (w_net + w_st)))
+        out.append(Measurement(c, z, ray_covariance(z, params.lateral_rad * rng, s), used))
+    return out
