@@ -40,6 +40,11 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("eval", "model", "the paper's tables (mAP, uv / xyz / angle errors) for a checkpoint"),
     ("predict", "model", "write a model's predictions for a sequence (REC.pred-NAME.mcap)"),
     ("export-onnx", "model", "export a checkpoint's network to ONNX"),
+    (
+        "track",
+        "track",
+        "fuse per-frame predictions with the controller and headset IMUs (REC.track-NAME.mcap)",
+    ),
     ("audit", "audit", "integrated gradients: do visible markers drive SSD-AF? (or --summary)"),
     ("score", "review", "predict labelled recordings and queue suspicious frames for review"),
     ("review", "review", "review the queued frames in the browser (viser app)"),
