@@ -116,6 +116,9 @@ def draw_camera(
             if layers.debug:
                 _debug(img, p.debug[cam])
             _overlay(img, p.overlays[cam], layers)
+            ellipse = p.uncertainty.ellipses_uv[cam] if p.uncertainty is not None else None
+            if layers.tip and ellipse is not None:  # a track's 2-sigma tip ellipse
+                cv2.polylines(img, [_pts(ellipse)], True, p.style.color, 1, cv2.LINE_AA, _SHIFT)
     if scene.gt is not None:
         _overlay(img, scene.gt[cam], layers)
     return img

@@ -73,6 +73,7 @@ def default_blueprint(
         rrb.TimeSeriesView(origin="metrics/orient_err_deg", name="orientation error (deg)"),
         rrb.TimeSeriesView(origin="metrics/score", name="score"),
         rrb.TimeSeriesView(origin="metrics/stereo", name="stereo consistency"),
+        rrb.TimeSeriesView(origin="metrics/track_sigma_mm", name="track uncertainty (mm)"),
         *(
             [rrb.TimeSeriesView(origin="audit/marker_share", name="IG marker share")]
             if audit

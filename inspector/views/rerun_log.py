@@ -12,12 +12,17 @@ Entity tree (the default blueprint in ``rerun_blueprint`` arranges it):
   pose), ``world/cam0/cam1`` (rig extrinsics, a frustum), ``world/cam0/rect`` (a pinhole view of
   cam0 with the rectified image: there Rerun's projection of 3D entities is correct),
   ``world/cam0/tip`` (tip frame axes and hand cube), ``world/cam0/gt_tip``,
-  ``world/cam0/<pred>/{tip,error}``, ``world/trajectory/*`` (last seconds, per frame) and
-  ``world/trajectory_full/*`` (whole sequence, logged static at the end).
+  ``world/cam0/<pred>/{tip,error,tip_frame}``, for tracks (``inspector track``) also
+  ``world/cam0/<pred>/uncertainty`` (the tip's 2-sigma ellipsoid), ``world/trajectory/*``
+  (last seconds, per frame) and ``world/trajectory_full/*`` (whole sequence, logged static at
+  the end). In the fisheye images a track also draws ``cam*/<pred>/uncertainty``: the same
+  covariance's 2-sigma ellipse through the camera model.
 - ``metrics/*``: per-frame scalars (uv error px, xyz error mm, orientation error deg, score,
-  stereo depth and disagreement), batched with ``send_columns``.
-- ``flags/*``: cleaning lanes (``StateChange``): the label's state and each prediction's
-  ``ok`` / ``flagged_gt_3cm`` / ``no_detection``.
+  stereo depth and disagreement, a track's 1-sigma tip uncertainty in mm), batched with
+  ``send_columns``.
+- ``flags/*``: cleaning lanes (``StateChange``): the label's state, each prediction's
+  ``ok`` / ``flagged_gt_3cm`` / ``no_detection``, and each track's status per frame
+  (``flags/<pred>/track``: ``updated``, ``gated``, ``missed``, ...).
 - ``info/*``: Markdown documents (sequence, calibration, legend, error summary).
 
 Timelines: ``frame`` (sequence: the frame index) and ``time`` (duration since the first frame,
@@ -38,7 +43,7 @@ from numpy.typing import NDArray
 from inspector.geometry.conventions import RERUN_CAMERA_XYZ, rerun_from_T
 from inspector.geometry.rectify import PinholeRemap, pinhole_view
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import se3_apply
+from inspector.geometry.transforms import q_xyzw_from_R, se3_apply
 
 from .inputs import FrameInput, PredictionSource, SequenceInfo
 from .overlays import HAND_CUBE_CORNERS_TIP, HAND_CUBE_EDGES
@@ -81,6 +86,7 @@ METRICS = (
     ("metrics/orient_err_deg", "deg", "orientation error"),
     ("metrics/score", "", "detection score"),
     ("metrics/stereo", "m / mm", "stereo consistency"),
+    ("metrics/track_sigma_mm", "mm", "track uncertainty (1 sigma, least certain axis)"),
 )
 
 _TRAIL_S = 2.0
@@ -308,6 +314,14 @@ class SequenceLogger:
             for p in scene.predictions:
                 self._log_overlay(f"{cam}/{p.style.key}", p.overlays[ci], with_cube=False)
                 self._log_debug(f"{cam}/debug/{p.style.key}", p, ci)
+                ellipse = p.uncertainty.ellipses_uv[ci] if p.uncertainty is not None else None
+                if ellipse is not None:
+                    path = f"{cam}/{p.style.key}/uncertainty"
+                    self._styled(
+                        path, rr.LineStrips2D, colors=_rgb(p.style.color), radii=0.8,
+                        draw_order=12.5,
+                    )  # fmt: skip
+                    self._log(path, rr.LineStrips2D([ellipse]))
         self._T_vicon_headset = frame.T_vicon_headset
         self._log_3d(scene, t_ns)
         self._log_metrics(scene, t_ns)
@@ -498,6 +512,21 @@ class SequenceLogger:
                         rr.Transform3D(translation=tt, quaternion=rr.Quaternion(xyzw=qq)),
                     )
                     self._log_now(f"{base}/tip_frame", rr.TransformAxes3D(0.03))
+                u = p.uncertainty
+                if u is not None:
+                    path = f"{base}/uncertainty"
+                    self._styled(
+                        path, rr.Ellipsoids3D, colors=[*color, 90],
+                        fill_mode=rr.components.FillMode.Solid,
+                    )  # fmt: skip
+                    self._log(
+                        path,
+                        rr.Ellipsoids3D(
+                            centers=[u.center_cam0],
+                            half_sizes=[np.maximum(u.half_axes_m, 1e-5)],
+                            quaternions=[rr.Quaternion(xyzw=q_xyzw_from_R(u.R_cam0_axes))],
+                        ),
+                    )
                 gt = frame.gt_tip_cam0
                 if gt is not None:
                     self._styled(
@@ -542,6 +571,7 @@ class SequenceLogger:
             add(f"metrics/stereo/{k}/disagreement_mm", f, t_ns, m.stereo_disagreement_mm)
             add(f"metrics/stereo/{k}/z_pred_m", f, t_ns, m.z_pred_m)
             add(f"metrics/stereo/{k}/z_stereo_m", f, t_ns, m.z_stereo_m)
+            add(f"metrics/track_sigma_mm/{k}", f, t_ns, m.track_sigma_mm)
 
     def _log_states(self, scene: FrameScene) -> None:
         states = {"flags/label": scene.state}
@@ -549,6 +579,8 @@ class SequenceLogger:
         for style in self.styles:
             p = present.get(style.key)
             states[f"flags/{style.key}"] = "no_prediction" if p is None else p.metrics.state
+            if p is not None and p.track is not None:
+                states[f"flags/{style.key}/track"] = p.track.status
         for path, state in states.items():
             if self._prev_states.get(path) != state:
                 self.rec.log(path, rr.StateChange(state=state))

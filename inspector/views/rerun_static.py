@@ -36,7 +36,12 @@ def log_series_styles(rec: rr.RecordingStream, styles: Sequence[LayerStyle]) -> 
                 ),
                 static=True,
             )
-        for prefix in ("metrics/xyz_err_mm", "metrics/orient_err_deg", "metrics/score"):
+        for prefix in (
+            "metrics/xyz_err_mm",
+            "metrics/orient_err_deg",
+            "metrics/score",
+            "metrics/track_sigma_mm",
+        ):
             rec.log(f"{prefix}/{k}", rr.SeriesLines(colors=c, names=name), static=True)
         rec.log(
             f"metrics/stereo/{k}/disagreement_mm",

@@ -8,6 +8,7 @@ cleaning state). Pure numpy: no viewer, no file.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -16,11 +17,12 @@ from numpy.typing import NDArray
 
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import R_from_q_xyzw, rotation_angle, se3, se3_apply
-from inspector.recording.records import Detection, FrameLabel, PredictionFrame
+from inspector.recording.records import Detection, FrameLabel, PredictionFrame, TrackInfo
 
 from .inputs import FrameInput, PredictionSource
 from .overlays import CubeOverlay, hand_cube_overlay, unproject_uvz
 from .style import GT_STYLE, LayerStyle, prediction_style
+from .uncertainty import TipUncertainty, tip_uncertainty
 
 __all__ = [
     "FLAG_THRESHOLD_MM",
@@ -102,6 +104,8 @@ class PredictionMetrics:
         z_stereo_m: cam0 depth from triangulating the predicted (u, v) of both images, metres.
         stereo_disagreement_mm: ``(z_stereo_m - z_pred_m)`` in millimetres.
         flagged: xyz error above ``FLAG_THRESHOLD_MM`` (would go to review).
+        track_sigma_mm: a track's tip standard deviation along its least certain axis,
+            millimetres (NaN for a model's per-frame predictions).
     """
 
     score: float = _NAN
@@ -112,6 +116,7 @@ class PredictionMetrics:
     z_stereo_m: float = _NAN
     stereo_disagreement_mm: float = _NAN
     flagged: bool = False
+    track_sigma_mm: float = _NAN
 
     @property
     def state(self) -> str:
@@ -133,6 +138,8 @@ class PredictionScene:
         tip_cam0: (3,) predicted tip in cam0, metres, or None.
         R_cam0_tip: (3, 3) predicted orientation, or None.
         metrics: errors against the label.
+        uncertainty: a track's tip covariance as drawn (``inspector track`` files), or None.
+        track: a track's account of the frame (status, association), or None.
     """
 
     source: PredictionSource
@@ -142,6 +149,8 @@ class PredictionScene:
     tip_cam0: FloatArray | None
     R_cam0_tip: FloatArray | None
     metrics: PredictionMetrics
+    uncertainty: TipUncertainty | None = None
+    track: TrackInfo | None = None
 
 
 @dataclass(frozen=True)
@@ -343,6 +352,12 @@ def build_frame_scene(
         if d is not None and d.q_cam0_tip_xyzw is not None:
             R_pred = R_from_q_xyzw(d.q_cam0_tip_xyzw)
         anchors = matched[i] if i < len(matched) else None
+        unc = None
+        if d is not None and tip is not None and d.tip_cov_cam0 is not None:
+            unc = tip_uncertainty(tip, d.tip_cov_cam0, rig)
+        metrics = _metrics(d, tip, R_pred, label, T_cam0_tip, rig)
+        if unc is not None:
+            metrics = dataclasses.replace(metrics, track_sigma_mm=unc.sigma_mm)
         preds.append(
             PredictionScene(
                 source=source,
@@ -355,7 +370,9 @@ def build_frame_scene(
                 ),
                 tip_cam0=tip,
                 R_cam0_tip=R_pred,
-                metrics=_metrics(d, tip, R_pred, label, T_cam0_tip, rig),
+                metrics=metrics,
+                uncertainty=unc,
+                track=pred.track,
             )
         )
     return FrameScene(

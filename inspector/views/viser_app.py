@@ -26,7 +26,7 @@ import viser
 from inspector.errors import InputError
 from inspector.geometry.conventions import viser_from_T
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import se3_apply
+from inspector.geometry.transforms import q_wxyz_from_R, se3_apply
 
 from .draw import DrawLayers, draw_camera
 from .inputs import FrameInput, PredictionSource, SequenceInfo
@@ -206,9 +206,28 @@ class ViserApp:
         self.h_gt_tip = sc.add_icosphere("/world/cam0/gt_tip", radius=0.006, color=GT_STYLE.color)
         self.h_pred_tip = []
         self.h_error = []
+        self.h_uncertainty = []  # a track's 2-sigma tip ellipsoid (scaled unit sphere)
+        self.h_pred_frame = []  # predicted (or tracked) orientation
         for style in self.styles:
             self.h_pred_tip.append(
                 sc.add_icosphere(f"/world/cam0/{style.key}/tip", radius=0.006, color=style.color)
+            )
+            self.h_uncertainty.append(
+                sc.add_icosphere(
+                    f"/world/cam0/{style.key}/uncertainty",
+                    radius=1.0,
+                    color=style.color,
+                    opacity=0.3,
+                    visible=False,
+                )
+            )
+            self.h_pred_frame.append(
+                sc.add_frame(
+                    f"/world/cam0/{style.key}/tip_frame",
+                    axes_length=0.03,
+                    axes_radius=0.001,
+                    visible=False,
+                )
             )
             self.h_error.append(
                 sc.add_line_segments(
@@ -460,6 +479,19 @@ class ViserApp:
                 ok = p is not None and p.tip_cam0 is not None
                 self.h_pred_tip[k].visible = ok and on
                 self.h_error[k].visible = ok and on and has_gt and bool(self.g_error.value)
+                u = p.uncertainty if p is not None else None
+                self.h_uncertainty[k].visible = u is not None and on
+                if u is not None:
+                    self.h_uncertainty[k].position = u.center_cam0
+                    self.h_uncertainty[k].wxyz = q_wxyz_from_R(u.R_cam0_axes)
+                    self.h_uncertainty[k].scale = tuple(
+                        float(a) for a in np.maximum(u.half_axes_m, 1e-5)
+                    )
+                R = p.R_cam0_tip if ok else None
+                self.h_pred_frame[k].visible = R is not None and on
+                if R is not None:
+                    self.h_pred_frame[k].wxyz = q_wxyz_from_R(R)
+                    self.h_pred_frame[k].position = p.tip_cam0
                 if ok:
                     self.h_pred_tip[k].position = p.tip_cam0
                     if has_gt:
@@ -483,6 +515,11 @@ class ViserApp:
                 f"- {p.source.name}: score {m.score:.2f}, uv err {m.uv_err_px[0]:.1f} px, "
                 f"xyz err {m.xyz_err_mm:.1f} mm, stereo dz {m.stereo_disagreement_mm:.1f} mm"
                 + (" — **flagged > 3 cm**" if m.flagged else "")
+                + (
+                    f" — track `{p.track.status}`, sigma {m.track_sigma_mm:.1f} mm"
+                    if p.track is not None
+                    else ""
+                )
             )
         return "\n".join(lines)
 
