@@ -124,8 +124,11 @@ class TipFilter:
         self.history.append(FilterStep(self.t_ns, prop.x, P, prop.Phi, prop.x, P))
 
     def associate(self, measured: Sequence[Measurement]) -> Association | None:
-        """The measurement with the smallest Mahalanobis distance (None when there is none)."""
+        """The most likely measurement under the prediction (smallest ``d2 + log det S``; None
+        when there is none). Readings of one detection with different covariances compete
+        fairly: the log-determinant keeps the vaguest from winning by its size alone."""
         best: Association | None = None
+        best_nll = np.inf
         P_pe = self.P[_SL_PE, _SL_PE]
         HPH = _H_PE @ P_pe @ _H_PE.T
         pred = self.x.p + self.x.e
@@ -133,7 +136,9 @@ class TipFilter:
             y = m.z - pred
             S = HPH + m.R
             d2 = float(y @ np.linalg.solve(S, y))
-            if best is None or d2 < best.d2:
+            nll = d2 + float(np.linalg.slogdet(S)[1])
+            if nll < best_nll:
+                best_nll = nll
                 best = Association(m, y, S, d2, d2 <= self.params.gate_d2)
         return best
 
@@ -196,12 +201,20 @@ class TipFilter:
         self.history[-1] = FilterStep(h.t_ns, h.x_prior, h.P_prior, h.Phi, self.x, self.P)
 
     def reset_position(
-        self, p: FloatArray, P_p: FloatArray, sigma_v: float, P_e: FloatArray
+        self,
+        p: FloatArray,
+        P_p: FloatArray,
+        sigma_v: float,
+        P_e: FloatArray,
+        *,
+        v: FloatArray | None = None,
     ) -> None:
-        """Restarts position, velocity and the detector's error (orientation and biases
-        kept), as a new segment."""
+        """Restarts position, velocity (at ``v``, zero when None) and the detector's error
+        (orientation and biases kept), as a new segment."""
         z = np.zeros(3)
-        self.x = self.x.replace(p=np.asarray(p, np.float64).copy(), v=z, e=z.copy())
+        self.x = self.x.replace(
+            p=np.asarray(p, np.float64).copy(), v=z if v is None else v.copy(), e=z.copy()
+        )
         P = self.P.copy()
         for sl in (SL_P, SL_V, SL_E):
             P[sl, :] = 0.0
@@ -209,5 +222,6 @@ class TipFilter:
         P[SL_P, SL_P] = P_p
         P[SL_V, SL_V] = sigma_v**2 * _I3
         P[SL_E, SL_E] = P_e
+        P[SL_E, SL_P] = P[SL_P, SL_E] = -P_e
         self.P = P
         self.history = [FilterStep(self.t_ns, self.x, P, None, self.x, P)]

@@ -18,6 +18,11 @@ depths along it::
 The covariance is ``s_lat² (I - b b^T) + s² b b^T`` with ``s_lat = lateral_rad * range``. The
 stereo depth is left out when the variant gives no cam1 pixel, when the rays miss each other by
 more than ``stereo_max_gap_m`` (a wrong cam1 pixel) or when ``stereo_per_m2`` is 0.
+
+Either depth can be gross on its own (a wrong cam1 pixel, a network depth off by centimetres), so
+a candidate with both offers three readings of the same detection: the fused one, the network's
+depth alone and the stereo depth alone, each with its covariance. The filter associates the
+reading of highest likelihood under its prediction (``filter.TipFilter.associate``).
 """
 
 from __future__ import annotations
@@ -56,13 +61,13 @@ class Measurement:
         candidate: the detection.
         z: (3,) float64 measured tip in cam0, metres.
         R: (3, 3) float64 its noise covariance, m².
-        stereo: the stereo depth took part.
+        depth: which depth it carries: ``fused``, ``network`` or ``stereo``.
     """
 
     candidate: Candidate
     z: FloatArray
     R: FloatArray
-    stereo: bool
+    depth: str
 
 
 def measurements(
@@ -93,14 +98,20 @@ def measurements(
     for k, c in enumerate(candidates):
         p = c.tip_cam0
         rng = float(np.sqrt(p @ p))
+        lat = params.lateral_rad * rng
         s_net = params.depth_m + params.depth_per_m * rng
-        z, s = p, s_net
-        used = bool(np.isfinite(stereo_depth[k]))
-        if used:
-            s_st = params.stereo_per_m2 * rng * rng
-            w_net, w_st = 1.0 / s_net**2, 1.0 / s_st**2
-            d = (rng * w_net + stereo_depth[k] * w_st) / (w_net + w_st)
-            z = p * (d / rng)
-            s = float(np.sqrt(1.0 / (w_net + w_st)))
-        out.append(Measurement(c, z, ray_covariance(z, params.lateral_rad * rng, s), used))
+        net = Measurement(c, p, ray_covariance(p, lat, s_net), "network")
+        if not np.isfinite(stereo_depth[k]):
+            out.append(net)
+            continue
+        s_st = params.stereo_per_m2 * rng * rng
+        w_net, w_st = 1.0 / s_net**2, 1.0 / s_st**2
+        d = (rng * w_net + stereo_depth[k] * w_st) / (w_net + w_st)
+        z = p * (d / rng)
+        z_st = p * (stereo_depth[k] / rng)
+        out.append(
+            Measurement(c, z, ray_covariance(z, lat, float(np.sqrt(1.0 / (w_net + w_st)))), "fused")
+        )
+        out.append(net)
+        out.append(Measurement(c, z_st, ray_covariance(z_st, lat, s_st), "stereo"))
     return out

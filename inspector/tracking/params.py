@@ -69,12 +69,17 @@ class TrackerParams:
         cv_accel: white acceleration of the constant-velocity model (no IMU), m/s² per sqrt(Hz).
         cv_gyro: white angular rate of the constant-velocity model's orientation, rad/s per
             sqrt(Hz).
-        init_velocity: prior sigma of the relative velocity at a (re)start, m/s.
+        init_velocity: prior sigma of the relative velocity at a start, m/s.
+        restart_velocity: its sigma at a restart that keeps the running orientation (the
+            velocity the IMU carried through the gated frames is kept), m/s.
         init_tilt_rad: prior sigma of the orientation's tilt (from the accelerometers), rad.
         init_heading_rad: prior sigma of each heading hypothesis, rad.
         heading_hypotheses: headings about gravity tried at the start (variants without
             orientation): one filter each, the most likely kept after ``init_window_s``.
-        init_window_s: how long the heading hypotheses run side by side, seconds.
+        init_window_s: how long the heading hypotheses run side by side, and the window whose
+            frames are filtered again from a smoothed start (``init_passes`` times) to refine
+            the orientation a track starts with, seconds.
+        init_passes: refinement passes over the start window (0: none).
         max_imu_gap_s: an IMU sample older than this does not drive the motion model (that
             interval falls back to constant velocity).
         score_half_life_s: the track's score while bridging: the last fused detection's score,
@@ -108,10 +113,12 @@ class TrackerParams:
     cv_accel: float = 6.0
     cv_gyro: float = 3.0
     init_velocity: float = 1.0
+    restart_velocity: float = 0.3
     init_tilt_rad: float = 0.2
     init_heading_rad: float = 0.3
     heading_hypotheses: int = 12
     init_window_s: float = 1.0
+    init_passes: int = 2
     max_imu_gap_s: float = 0.05
     score_half_life_s: float = 0.5
 

@@ -14,37 +14,17 @@ those of the causal run; only the poses and covariances change.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 from numpy.typing import NDArray
 
-from .filter import FilterStep
 from .result import TrackEstimate, TrackResult
+from .rts import rts_segment
 from .state import SL_P, SL_THETA, NominalState
 from .tracker import TrackRun
 
-__all__ = ["rts_segment", "smooth"]
+__all__ = ["smooth"]
 
 FloatArray = NDArray[np.float64]
-
-
-def rts_segment(steps: Sequence[FilterStep]) -> list[tuple[int, NominalState, FloatArray]]:
-    """Smoothed (t_ns, state, (21, 21) covariance) of every step of one segment."""
-    n = len(steps)
-    if n == 0:
-        return []
-    xs: list[NominalState] = [steps[-1].x_post] * n
-    Ps: list[FloatArray] = [steps[-1].P_post] * n
-    for k in range(n - 2, -1, -1):
-        cur, nxt = steps[k], steps[k + 1]
-        assert nxt.Phi is not None
-        C = np.linalg.solve(nxt.P_prior, nxt.Phi @ cur.P_post).T  # P_post Phi^T P_prior^-1
-        dx = C @ xs[k + 1].minus(nxt.x_prior)
-        xs[k] = cur.x_post.inject(dx)
-        P = cur.P_post + C @ (Ps[k + 1] - nxt.P_prior) @ C.T
-        Ps[k] = 0.5 * (P + P.T)
-    return [(steps[k].t_ns, xs[k], Ps[k]) for k in range(n)]
 
 
 def smooth(run: TrackRun) -> TrackResult:

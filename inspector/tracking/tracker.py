@@ -1,21 +1,27 @@
 """The causal (online) tracker: one frame at a time, from the past only.
 
 Start. A track starts at the first detection whose score reaches ``init_score``: position from
-that detection (its ray-frame covariance), velocity zero (``init_velocity``). The orientation
-comes from the detection for variants that predict one. Otherwise, with both IMUs, the two
-accelerometers give the tilt: averaged over the last 0.1 s, each feels gravity, so
-``R f_tip ≈ f_cam`` fixes ``R_cam0_tip`` up to a rotation about gravity (the heading).
-``heading_hypotheses`` filters, with headings spread evenly, then run side by side for
-``init_window_s``; each frame's output comes from the one whose innovations are the most
-likely so far, and at the end of the window only that one is kept. (The heading shows in the
-positions through the controller's own accelerations, which a wrong heading points the wrong
-way.) Without IMU the track has no orientation unless the variant predicts one.
+that detection's measurement, velocity zero (``init_velocity``). The orientation comes from the
+detection for variants that predict one. Otherwise, with both IMUs, the accelerometers give the
+tilt (averaged over the last 0.1 s each feels gravity, so ``R f_tip ≈ f_cam`` fixes
+``R_cam0_tip`` up to a rotation about gravity) and the detection's box gives the heading: of 24
+headings about the vertical, the one whose hand-cube box best matches the detected box
+(``box``). Without a usable box, ``heading_hypotheses`` filters with headings spread evenly run
+side by side for ``init_window_s``, each frame's output from the one whose innovations are the
+most likely so far. Either way the start is refined once ``init_window_s`` has passed: the
+window is smoothed (RTS), the orientation at its first frame taken from that, and the window
+filtered again from there (``init_passes`` times). The accelerometers' tilt is off by the
+hand's own acceleration (tens of degrees in fast motion): the refinement is what makes the
+inertial prediction trustworthy. Without IMU the track has no orientation unless the variant
+predicts one.
 
-Each frame: predict with the motion model, associate the nearest candidate (Mahalanobis),
-fuse it unless gated, fuse its orientation when it has one. ``reinit_after`` gated frames in a
-row restart the position from the best detection (``reinit``); nothing fused for
-``max_bridge_s`` makes the track ``lost`` (no pose) until a detection restarts it. The filter
-keeps running meanwhile, so the gyro-propagated orientation survives a restart.
+Each frame: predict with the motion model, associate the most likely measurement (fused,
+network-only or stereo-only depth of each candidate), fuse it unless gated, then its
+orientation (variants with one) and its box. ``reinit_after`` gated frames in a row restart
+from the best detection (``reinit``); nothing fused for ``max_bridge_s`` makes the track
+``lost`` (no pose) until a detection restarts it. A restart keeps the running orientation,
+biases and velocity when the new detection's box agrees with that orientation (the filter keeps
+running while lost, so the gyro-propagated orientation survives), and starts afresh otherwise.
 """
 
 from __future__ import annotations
@@ -47,6 +53,7 @@ from .result import (
     TrackEstimate,
     TrackResult,
 )
+from .rts import rts_segment
 from .so3 import exp_so3
 from .state import (
     DIM,
@@ -180,6 +187,9 @@ class CausalTracker:
         self.last_update_ns = 0
         self.last_score = 0.0
         self.segments: list[list[FilterStep]] = []
+        #: Frames since the last start (time, measurements), replayed by ``_refine``.
+        self.window: list[tuple[int, list[Measurement]]] = []
+        self.refined = True
 
     # ------------------------------------------------------------------------------------
 
@@ -252,24 +262,74 @@ class CausalTracker:
             for x, P in self._initial(m, t_ns)
         ]
         self.t_start_ns = int(t_ns)
+        # An orientation from the accelerometers and a box is rough: refine it once the first
+        # ``init_window_s`` have been seen (``_refine``).
+        self.refined = not (self.has_imu and m.candidate.R_cam0_tip is None)
+        self.window = [(int(t_ns), [m])]
+
+    def _refine(self) -> None:
+        """Re-runs the start window from a better start: ``init_passes`` times, the state at the
+        window's first frame is taken from an RTS pass over the window (the best estimate of it
+        given the whole window) and the window's frames are filtered again from there. The
+        orientation keeps the smoothed covariance, inflated four times (the pass was linearised
+        about a worse orientation); the rest of the state and its priors stay those of the
+        start."""
+        f = self.hyps[0].filter
+        for _ in range(self.params.init_passes):
+            smoothed = rts_segment(f.history)
+            if not smoothed:
+                break
+            t0, x0, Ps = smoothed[0]
+            P0 = f.history[0].P_prior.copy()
+            inflated = 4.0 * Ps[SL_THETA, SL_THETA] + 1e-6 * _I3
+            if np.trace(inflated) < np.trace(P0[SL_THETA, SL_THETA]):
+                P0[SL_THETA, SL_THETA] = inflated
+            # Only the orientation is taken: the window's smoothed biases and velocity may hold
+            # what a wrong first orientation left in them.
+            start = f.history[0].x_prior.replace(R=x0.R)
+            g = TipFilter(start, P0, t0, self.motion, self.params)
+            for t, usable in self.window[1:]:
+                g.predict(t)
+                self._fuse(g, usable)
+            f = g
+        self.hyps = [_Hypothesis(f)]
+        self.refined = True
+        self.window = []
+
+    def _orientation_agrees(self, f: TipFilter, m: Measurement) -> bool:
+        """The running orientation explains ``m``'s box (or there is no box to say otherwise)."""
+        z = self._box_offsets(m.candidate)
+        if z is None or self.rig is None:
+            return True
+        bo = box_offsets(self.rig.cam0, f.x.R, m.z)
+        if bo is None:
+            return True
+        sigma = self.params.box_rad * self.rig.cam0.fx
+        S = bo.J @ f.P[SL_THETA, SL_THETA] @ bo.J.T + sigma**2 * np.eye(4)
+        y = z - bo.h
+        return float(y @ np.linalg.solve(S, y)) <= self.params.box_gate_d2
 
     def _restart(self, m: Measurement, t_ns: int) -> None:
-        """Position restarts at ``m``; the running filter's orientation and biases are kept."""
+        """Position restarts at ``m``; the running filter's orientation and biases are kept if
+        ``m``'s box agrees with that orientation, otherwise the track starts afresh."""
         f = self.hyps[0].filter
+        if not self._orientation_agrees(f, m):
+            self._start(m, t_ns)
+            return
         self.segments.append(f.history)
         P_e = self._error_prior(m)
-        f.reset_position(m.z, m.R + P_e, self.params.init_velocity, P_e)
-        f.P[SL_E, SL_P] = f.P[SL_P, SL_E] = -P_e
-        f.history[-1] = FilterStep(f.t_ns, f.x, f.P, None, f.x, f.P)
+        # The inertially propagated velocity survives the gated run better than zero does.
+        f.reset_position(m.z, m.R + P_e, self.params.restart_velocity, P_e, v=f.x.v)
         if m.candidate.R_cam0_tip is not None:
             f.update_orientation(m.candidate.R_cam0_tip)
         self.t_start_ns = int(t_ns)
+        self.window = [(int(t_ns), [m])]  # a refinement still to come starts here
 
     def _fuse(self, f: TipFilter, measured: Sequence[Measurement]) -> tuple[object, float]:
         a = f.associate(measured)
         if a is None:
             return None, 0.0
-        cost = 0.5 * (min(a.d2, self.params.gate_d2) + math.log(np.linalg.det(a.S)))
+        cost = 0.5 * (min(a.d2, self.params.gate_d2) + np.linalg.slogdet(a.S)[1])
         if a.accepted:
             f.update_position(a)
             c = a.candidate
@@ -333,6 +393,10 @@ class CausalTracker:
                 self.hyps.insert(0, self.hyps.pop(best))
         else:
             a, _ = self._fuse(self.hyps[0].filter, usable)
+        if not self.refined:
+            self.window.append((int(t_ns), usable))
+            if len(self.hyps) == 1 and t_ns - self.t_start_ns >= p.init_window_s * 1e9:
+                self._refine()
         if a is not None:
             det, d2 = a.candidate.index, a.d2
             if a.accepted:
