@@ -74,7 +74,8 @@ def load_manifest(path: str | Path) -> Manifest:
 def find_recordings(root: str | Path) -> list[Path]:
     """Labelled-recording candidates under a folder (or the file itself), sorted.
 
-    Prediction and audit files (``*.pred-*.mcap``, ``*.audit*.mcap``) are skipped by name.
+    Prediction, track and audit files (``*.pred-*.mcap``, ``*.track-*.mcap``, ``*.audit*.mcap``)
+    are skipped by name.
     """
     root = Path(root)
     if root.is_file():
@@ -83,7 +84,7 @@ def find_recordings(root: str | Path) -> list[Path]:
         raise InputError("no such file or folder", path=root)
     out = []
     for p in sorted(root.rglob("*.mcap")):
-        if ".pred-" in p.name or ".audit" in p.name:
+        if ".pred-" in p.name or ".track-" in p.name or ".audit" in p.name:
             continue
         out.append(p)
     return out

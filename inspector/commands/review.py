@@ -94,7 +94,7 @@ def _expand(paths: list[Path]) -> list[Path]:
             out.extend(
                 q
                 for q in sorted(p.rglob("*.mcap"))
-                if ".pred-" not in q.name and ".audit" not in q.name
+                if ".pred-" not in q.name and ".track-" not in q.name and ".audit" not in q.name
             )
         elif p.is_file():
             out.append(p)
