@@ -1,6 +1,6 @@
 """From detection to tracking: per-frame SSD-AF vs the causal and smoothed IMU tracks.
 
-On the captures of ``bench/track_data.py`` (held-out test users 15, 16: 24 captures covering the
+On the captures of ``bench/track_data.py`` (held-out test users 15, 16: 20 captures covering the
 patterns, controllers v1-v3 and lightings; validation users 19, 20: 10 captures), each compared
 with the simulator's truth (``/truth/frame`` ``T_cam0_tip``) on the same frames:
 

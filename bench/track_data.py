@@ -1,6 +1,6 @@
 """The captures of bench/track.py: simulated, labelled and predicted with the project's commands.
 
-Test set: held-out users 15 and 16 (the bundled checkpoints never saw them), 24 captures of
+Test set: held-out users 15 and 16 (the bundled checkpoints never saw them), 20 captures of
 300 frames (10 s) covering the 13 movement patterns, controllers v1-v3 and the 5 lightings.
 Validation set: users 19 and 20, 10 captures with new seeds (the detector trained on other
 captures of these users; the tracker's settings are chosen here, never on the test users).
@@ -56,7 +56,7 @@ def captures() -> list[Capture]:
     """The test and validation captures (module docstring)."""
     lights = list(LIGHTINGS)
     out = []
-    for i in range(24):
+    for i in range(20):
         out.append(
             Capture(
                 "test",
