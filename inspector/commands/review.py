@@ -17,7 +17,16 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "recordings", nargs="+", type=Path, help="labelled .mcap recordings or folders of them"
         )
-        parser.add_argument("--ckpt", type=Path, required=True, help="model checkpoint")
+        model = parser.add_mutually_exclusive_group(required=True)
+        model.add_argument("--ckpt", type=Path, help="model checkpoint")
+        model.add_argument(
+            "--pred",
+            type=Path,
+            nargs="+",
+            metavar="PRED",
+            help="predictions files instead of a checkpoint (inspector predict or inspector "
+            "track), one per recording, matched by sequence",
+        )
         parser.add_argument(
             "--db", type=Path, required=True, help="review database (created if missing)"
         )
@@ -117,7 +126,15 @@ def _score(args: argparse.Namespace) -> int:
     if args.threshold_mm <= 0 or args.batch_size < 1:
         raise InputError("--threshold-mm must be positive and --batch-size at least 1")
     recordings = _expand(args.recordings)
-    predictor = CheckpointPredictor(args.ckpt, threads=args.threads)
+    if args.pred:
+        from inspector.review.sources import sequence_id_of
+        from inspector.review.stored import StoredPredictions
+
+        predictor = StoredPredictions(args.pred)
+        for path in recordings:  # before any work: every recording needs its file
+            predictor.require(sequence_id_of(path), path)
+    else:
+        predictor = CheckpointPredictor(args.ckpt, threads=args.threads)
     config = RuleConfig(
         threshold_mm=args.threshold_mm, stereo_threshold_mm=args.stereo_threshold_mm
     )

@@ -49,7 +49,10 @@ class TipPredictor(Protocol):
         the predicted box, score and orientation (stored so the review page can draw them).
 
         A predictor may also offer ``preprocess(images) -> inputs`` and ``infer(inputs)`` with
-        ``infer(preprocess(x)) == self(x)``; scoring then preprocesses on its decode thread."""
+        ``infer(preprocess(x)) == self(x)``; scoring then preprocesses on its decode thread. A
+        predictor of stored predictions (``stored.StoredPredictions``) offers
+        ``bind_source(source)`` and ``predict_frames(frame_indices)`` instead: no image is
+        decoded."""
         ...
 
 
@@ -273,6 +276,9 @@ def score_recording(
     """
     if hasattr(predictor, "bind") and getattr(source, "rig", None) is not None:
         predictor.bind(source.rig)  # models that lift pixels to 3D need the recording's rig
+    stored = getattr(predictor, "predict_frames", None)
+    if callable(stored):
+        predictor.bind_source(source)  # type: ignore[attr-defined]
     config = config or RuleConfig()
     labels = source.labels()
     arrays = label_arrays(labels, triangulate=source.triangulate, path=source.path)
@@ -288,8 +294,16 @@ def score_recording(
     prepare = getattr(predictor, "preprocess", None)
     infer = getattr(predictor, "infer", None)
     split = callable(prepare) and callable(infer)
-    for frames, inputs in _prefetch(source, batches, prepare=prepare if split else None):
-        out = infer(inputs) if split else predictor(inputs)
+    pairs = (
+        ((b, None) for b in batches)
+        if callable(stored)
+        else _prefetch(source, batches, prepare=prepare if split else None)
+    )
+    for frames, inputs in pairs:
+        if callable(stored):
+            out = stored(frames)
+        else:
+            out = infer(inputs) if split else predictor(inputs)
         if not isinstance(out, PredictionBatch):
             out = np.asarray(out, dtype=np.float64).reshape(-1, 3)
             if len(out) != len(frames):

@@ -1,7 +1,8 @@
 """A tiny capture on disk for the ``inspector track`` tests, written with the real writer.
 
 The motion is ``construct.construct``'s (exact IMU at 200 Hz, camera clock); the recording is
-a ``raw`` capture (320x240 blank images, both IMU topics, ``/truth/frame``) and the predictions
+a ``labelled`` sequence (320x240 blank images, both IMU topics, ``/truth/frame`` and ``/labels``
+equal to the truth, kept) and the predictions
 file holds, per frame, a detection near the truth (ray-frame noise, its projections in both
 images, the true hand cube's box) and a low-scored decoy, as ``inspector predict`` writes them.
 """
@@ -19,9 +20,9 @@ from inspector.geometry.rig import StereoRig, default_rig
 from inspector.geometry.transforms import se3_apply
 from inspector.labelling.cube import HAND_CUBE_TIP, boxes_from_corners, project_points
 from inspector.recording import SequenceWriter
-from inspector.recording.records import Detection, PredictionFrame
+from inspector.recording.records import CameraLabel, Detection, FrameLabel, PredictionFrame
 
-from .construct import Constructed, construct, ray_noise
+from .construct import Constructed, _cam_pose, construct, ray_noise
 
 SECONDS = 4.0
 
@@ -33,6 +34,18 @@ class TrackFiles:
     truth: np.ndarray  # (N, 4, 4) T_cam0_tip
     rig: StereoRig
     sequence_id: str
+
+
+def _label(k: int, t: int, c: Constructed, rig: StereoRig) -> FrameLabel:
+    T = c.T_cam0_tip[k]
+    cams = []
+    for cam, Tc in ((rig.cam0, T), (rig.cam1, rig.T_cam1_cam0 @ T)):
+        uv, ok = cam.project(Tc[:3, 3])
+        cams.append(CameraLabel(uv, float(Tc[2, 3]), bool(ok and cam.in_image(uv))))
+    R, pos = _cam_pose(np.array([(t - c.inputs.t_ns[0]) * 1e-9]))
+    T_vicon_cam0 = np.eye(4)
+    T_vicon_cam0[:3, :3], T_vicon_cam0[:3, 3] = R[0], pos[0]
+    return FrameLabel(k, t, True, (), T, tuple(cams), T_vicon_cam0=T_vicon_cam0)
 
 
 def _write_sequence(path: Path, c: Constructed, rig: StereoRig, *, imu_tip: bool) -> str:
@@ -54,7 +67,7 @@ def _write_sequence(path: Path, c: Constructed, rig: StereoRig, *, imu_tip: bool
     for k, t in enumerate(c.inputs.t_ns):
         events.append((int(t), 0, "frame", {"k": k}))
     events.sort(key=lambda e: (e[0], e[1]))
-    with SequenceWriter(path, kind="raw", rig=rig, metadata={"session": {"user": 1}}) as w:
+    with SequenceWriter(path, kind="labelled", rig=rig, metadata={"session": {"user": 1}}) as w:
         for t, _, topic, obj in events:
             if topic == "frame":
                 k = obj["k"]
@@ -62,6 +75,7 @@ def _write_sequence(path: Path, c: Constructed, rig: StereoRig, *, imu_tip: bool
                 w.write_json(
                     "/truth/frame", t, {"frame_index": k, "T_cam0_tip": T_to_list(c.T_cam0_tip[k])}
                 )
+                w.write_json("/labels", t, _label(k, t, c, rig).to_json())
             else:
                 w.write_json(topic, t, obj)
         return w.sequence_id
