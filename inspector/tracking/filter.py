@@ -111,6 +111,7 @@ class TipFilter:
         self.params = params
         self.history: list[FilterStep] = [FilterStep(self.t_ns, x, P, None, x, P)]
         self.last_model = motion.name
+        self.fused = 0  # detections fused so far
 
     # ------------------------------------------------------------------------------------
 

@@ -45,6 +45,30 @@ FloatArray = NDArray[np.float64]
 _I3 = np.eye(3)
 
 
+def _stereo_depth(rig: StereoRig, b0: FloatArray, uv1: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Depth along cam0's rays ``b0`` (N, 3) of their closest approach to cam1's rays through
+    ``uv1`` (N, 2) pixels, and the gap between the rays there, metres (NaN where the rays do
+    not meet in front of both cameras). The midpoint triangulation of ``StereoRig.triangulate``
+    with cam0's bearing already known: the detection's tip lies on it, so only cam1's pixel is
+    unprojected."""
+    b1_cam1, ok = rig.cam1.unproject(uv1)
+    R, c1 = rig.T_cam0_cam1[:3, :3], rig.T_cam0_cam1[:3, 3]
+    b1 = b1_cam1 @ R.T
+    c = np.einsum("ij,ij->i", b0, b1)
+    d0, d1 = b0 @ c1, b1 @ c1
+    denom = 1.0 - c * c
+    ok &= denom > 1e-12
+    denom = np.where(ok, denom, 1.0)
+    s = (d0 - c * d1) / denom  # along b0
+    u = (c * d0 - d1) / denom  # along b1 from cam1's centre
+    ok &= (s > 0.0) & (u > 0.0)
+    gap = np.linalg.norm(s[:, None] * b0 - (c1 + u[:, None] * b1), axis=1)
+    # The midpoint's depth along b0 (as triangulate's point, projected on the ray).
+    mid = 0.5 * (s[:, None] * b0 + c1 + u[:, None] * b1)
+    depth = np.einsum("ij,ij->i", mid, b0)
+    return np.where(ok, depth, np.nan), np.where(ok, gap, np.inf)
+
+
 def ray_covariance(p: FloatArray, sigma_lateral_m: float, sigma_along_m: float) -> FloatArray:
     """(3, 3) covariance, m², of a point ``p`` (3,) in cam0: ``sigma_lateral_m`` across the line
     of sight from cam0's origin, ``sigma_along_m`` along it."""
@@ -84,16 +108,14 @@ def measurements(
     if not candidates:
         return []
     stereo_depth = np.full(len(candidates), np.nan)
-    pairs = [k for k, c in enumerate(candidates) if c.tip_uv0 is not None and c.tip_uv1 is not None]
+    pairs = [k for k, c in enumerate(candidates) if c.tip_uv1 is not None]
     if rig is not None and params.stereo_per_m2 > 0 and pairs:
-        uv0 = np.array([candidates[k].tip_uv0 for k in pairs])
+        b0 = np.array([candidates[k].tip_cam0 for k in pairs])
         uv1 = np.array([candidates[k].tip_uv1 for k in pairs])
-        tri = rig.triangulate(uv0, uv1)
+        depth, gap = _stereo_depth(rig, b0 / np.linalg.norm(b0, axis=1, keepdims=True), uv1)
         for j, k in enumerate(pairs):
-            if tri.valid[j] and tri.residual_m[j] <= params.stereo_max_gap_m:
-                p = candidates[k].tip_cam0
-                b = p / np.linalg.norm(p)
-                stereo_depth[k] = float(tri.points[j] @ b)
+            if np.isfinite(depth[j]) and gap[j] <= params.stereo_max_gap_m:
+                stereo_depth[k] = depth[j]
     out = []
     for k, c in enumerate(candidates):
         p = c.tip_cam0

@@ -49,6 +49,8 @@ class TrackerParams:
         box_rad: noise of each edge of the detected box relative to the tip pixel (``box``), an
             angle seen from cam0, rad (pixels: times the focal length); 0 leaves boxes out.
         box_gate_d2: gate of the box measurement (4 degrees of freedom; 18.47 is p = 0.999).
+        box_every: fuse the box of every n-th fused detection (its errors persist from frame to
+            frame, so the ones between add little; each costs a projection).
         min_score: detections below this class probability are not measurements.
         init_score: a track starts (or restarts) only from a detection at least this likely.
         gate_d2: squared Mahalanobis distance above which a detection is an outlier (gated);
@@ -97,6 +99,7 @@ class TrackerParams:
     orientation_rad: float = 0.15
     box_rad: float = 0.012
     box_gate_d2: float = 18.47
+    box_every: int = 3
     min_score: float = 0.2
     init_score: float = 0.5
     gate_d2: float = 16.27
@@ -129,9 +132,10 @@ class TrackerParams:
                 raise InputError(f"expected a finite number, got {v!r}", field=f.name)
             if v < 0:
                 raise InputError(f"expected a value >= 0, got {v!r}", field=f.name)
-        if self.heading_hypotheses < 1 or self.reinit_after < 1:
+        if self.heading_hypotheses < 1 or self.reinit_after < 1 or self.box_every < 1:
             raise InputError(
-                "heading_hypotheses and reinit_after must be at least 1", field="heading_hypotheses"
+                "heading_hypotheses, reinit_after and box_every must be at least 1",
+                field="heading_hypotheses",
             )
         if self.lateral_rad <= 0 or self.depth_m <= 0 or self.gate_d2 <= 0:
             raise InputError(

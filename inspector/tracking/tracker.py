@@ -335,7 +335,9 @@ class CausalTracker:
             c = a.candidate
             if c.R_cam0_tip is not None:
                 f.update_orientation(c.R_cam0_tip)
-            z = self._box_offsets(c) if self.orientation_known else None
+            f.fused += 1
+            due = (f.fused - 1) % self.params.box_every == 0 or not self.refined
+            z = self._box_offsets(c) if self.orientation_known and due else None
             if z is not None and self.rig is not None:
                 f.update_box(
                     z,
