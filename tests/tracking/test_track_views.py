@@ -106,3 +106,52 @@ def test_viser_draws_the_tracks_ellipsoid_and_frame(track_files: TrackFiles, tra
             assert "track `updated`" in app.g_frame_md.content
         finally:
             app.stop()
+
+
+@pytest.mark.browser
+def test_serve_page_shows_the_track(
+    track_files: TrackFiles, track: Path, browser, inspector_server, image_of
+) -> None:  # noqa: ANN001
+    """In headless Chromium: the frame panel says the track's status and uncertainty, and the
+    cam0 panel draws the track (box, tip and uncertainty ellipse in its colour)."""
+    import re
+
+    from inspector.views.net import free_port
+    from inspector.views.style import prediction_style
+
+    f = track_files
+    port = free_port()
+    server = inspector_server(
+        ["serve", str(f.sequence), "--pred", str(f.pred), "--pred", str(track),
+         "--port", str(port)]
+    )  # fmt: skip
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.goto(server.url)
+        page.wait_for_selector("canvas", timeout=30_000)
+        status = page.get_by_text(re.compile(r"track-fake: .* track initialised, sigma"))
+        status.first.wait_for(timeout=30_000)
+        step = page.get_by_role("button", name="step ▶")
+        for k in range(1, 4):
+            step.click()
+            page.get_by_text(re.compile(rf"frame {k} / 119")).first.wait_for(timeout=30_000)
+        page.get_by_text(re.compile(r"track updated, sigma \d+\.\d mm")).first.wait_for(
+            timeout=30_000
+        )
+        # The track is the second source: sky blue, the only layer with more blue than red (the
+        # labels are green, the per-frame model orange); thin lines come back darkened.
+        assert prediction_style(1, "track-fake").color == (86, 180, 233)
+        for _ in range(50):  # the image follows the text
+            img = image_of(page, "cam0 (fisheye)").astype(int)  # BGR
+            if ((img[..., 0] - img[..., 2] > 50) & (img[..., 0] > 90)).sum() > 20:
+                break
+            page.wait_for_timeout(200)
+        else:
+            cols, counts = np.unique((img // 32).reshape(-1, 3), axis=0, return_counts=True)
+            top = [(tuple(cols[o] * 32), int(counts[o])) for o in np.argsort(-counts)[:15]]
+            raise AssertionError(
+                f"the track's overlays are not in the cam0 panel {img.shape} {top}"
+            )
+        page.close()
+    finally:
+        assert server.stop() == 0
