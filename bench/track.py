@@ -238,19 +238,19 @@ def cost(c: Loaded, seq: Path, ckpt: Path, params: TrackerParams, repeats: int) 
 
 #: The values --tune tries for each parameter (coordinate descent from the defaults).
 TUNE_SEARCH: dict[str, tuple[float, ...]] = {
-    "motion_accel": (0.001, 0.003),
-    "corr_tau_s": (0.15, 0.6),
-    "corr_along_m": (0.008, 0.025),
-    "depth_m": (0.02, 0.045),
-    "stereo_per_m2": (0.05, 0.12),
-    "lateral_rad": (0.008, 0.016),
+    "box_rad": (0.03, 0.06),
+    "lateral_rad": (0.016, 0.02),
     "gate_d2": (11.34, 25.0),
-    "box_rad": (0.007, 0.02),
+    "init_tilt_rad": (0.35,),
+    "corr_along_m": (0.01, 0.02),
+    "motion_accel": (0.001, 0.01),
+    "stereo_per_m2": (0.06, 0.11),
+    "depth_m": (0.025, 0.04),
 }
 
 
 def tune(
-    loaded: list[Loaded], base: TrackerParams, *, passes: int = 1
+    loaded: list[Loaded], base: TrackerParams, *, passes: int = 1, skip: int = 0
 ) -> tuple[TrackerParams, list[dict]]:
     """Coordinate descent on the causal mean 3D error over ``loaded`` (the validation users):
     each parameter in turn takes the value of ``TUNE_SEARCH`` that lowers it most, ``passes``
@@ -273,7 +273,7 @@ def tune(
     best = base
     best_err = score(best)
     for _ in range(passes):
-        for name, values in TUNE_SEARCH.items():
+        for name, values in list(TUNE_SEARCH.items())[skip:]:
             for v in values:
                 cand = best.replace(**{name: v})
                 err = score(cand)
@@ -316,7 +316,10 @@ def main() -> int:
     ap.add_argument("--ckpt", type=Path, default=DEFAULT_CKPT)
     ap.add_argument("--prepare", action="store_true", help="make the captures first")
     ap.add_argument("--workers", type=int, default=1, help="--prepare: parallel captures")
-    ap.add_argument("--tune", action="store_true", help="search TUNE_GRID on the validation set")
+    ap.add_argument("--tune", action="store_true", help="search TUNE_SEARCH on the validation set")
+    ap.add_argument(
+        "--tune-skip", type=int, default=0, help="--tune: start at this parameter of TUNE_SEARCH"
+    )
     ap.add_argument("--split", choices=["test", "val"], default="test")
     ap.add_argument("--params", type=Path, default=None, help="tracker parameters (JSON)")
     ap.add_argument("--cost-repeats", type=int, default=3)
@@ -332,7 +335,7 @@ def main() -> int:
     if args.tune:
         val = [load(args.data, c, args.ckpt) for c in captures() if c.split == "val"]
         print(f"tuning on {len(val)} validation captures (users 19, 20):", flush=True)
-        params, _rows = tune(val, params)
+        params, _rows = tune(val, params, skip=args.tune_skip)
         print("chosen:", json.dumps(params.to_json()))
         return 0
     caps = [c for c in captures() if c.split == args.split]

@@ -111,7 +111,7 @@ class TrackerParams:
     accel_bias_walk: float = 0.005
     gyro_bias0: float = 0.01
     accel_bias0: float = 0.1
-    motion_accel: float = 0.01
+    motion_accel: float = 0.003
     motion_gyro: float = 0.002
     cv_accel: float = 6.0
     cv_gyro: float = 3.0

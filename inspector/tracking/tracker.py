@@ -313,7 +313,8 @@ class CausalTracker:
         """Position restarts at ``m``; the running filter's orientation and biases are kept if
         ``m``'s box agrees with that orientation, otherwise the track starts afresh."""
         f = self.hyps[0].filter
-        if not self._orientation_agrees(f, m):
+        if not self.refined or not self._orientation_agrees(f, m):
+            # An orientation not refined yet is no better than a new start's.
             self._start(m, t_ns)
             return
         self.segments.append(f.history)
@@ -323,7 +324,6 @@ class CausalTracker:
         if m.candidate.R_cam0_tip is not None:
             f.update_orientation(m.candidate.R_cam0_tip)
         self.t_start_ns = int(t_ns)
-        self.window = [(int(t_ns), [m])]  # a refinement still to come starts here
 
     def _fuse(self, f: TipFilter, measured: Sequence[Measurement]) -> tuple[object, float]:
         a = f.associate(measured)
