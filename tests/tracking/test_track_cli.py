@@ -181,3 +181,27 @@ def test_bad_parameters_are_refused(
     assert main(args) == 0
     with SequenceReader(out) as r:
         assert r.metadata["prediction"]["tracker"]["params"]["gate_d2"] == 11.34
+
+
+def test_a_full_disk_gives_one_line_and_keeps_the_old_output(
+    track_files: TrackFiles,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import errno
+
+    import inspector.outputs as outputs
+
+    def full(path: Path) -> None:  # the fault injected: a full disk at the commit's fsync
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    out = tmp_path / "t.mcap"
+    out.write_bytes(b"old")
+    monkeypatch.setattr(outputs, "_fsync_file", full)
+    f = track_files
+    assert main(["track", str(f.sequence), "--pred", str(f.pred), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"inspector track: error: {out}: disk full") and err.count("\n") == 1
+    assert out.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["t.mcap"]  # no temporary left behind
