@@ -179,7 +179,9 @@ def evaluate(loaded: list[Loaded], params: TrackerParams) -> dict[str, Any]:
 
 
 def model_cost(seq: Path, ckpt: Path, frames: int) -> float:
-    """Seconds per frame of ``inspector predict``'s path (resize, network, NMS, lifting)."""
+    """Seconds per frame of ``inspector predict``'s path (resize, network, NMS, lifting), on one
+    torch thread as the filter runs on one (two threads on this shared 2-core machine are
+    oversubscribed and many times slower: that would flatter the ratio)."""
     import cv2
     import torch
 
@@ -194,6 +196,8 @@ def model_cost(seq: Path, ckpt: Path, frames: int) -> float:
         rig_in = r.rig.scaled(w, h)
         pairs = [(f.image0, f.image1) for f in r.iter_frames(0, frames)]
     cams = [rig_in.cam0, rig_in.cam1]
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     t0 = time.perf_counter()
     with torch.inference_mode():
         for im0, im1 in pairs:
@@ -205,7 +209,9 @@ def model_cost(seq: Path, ckpt: Path, frames: int) -> float:
             det = parts.postprocess(parts.model(x), parts.model.anchors)[0]
             for k in range(len(det)):
                 lift_detection(parts, det, k, cams)
-    return (time.perf_counter() - t0) / len(pairs)
+    dt = (time.perf_counter() - t0) / len(pairs)
+    torch.set_num_threads(threads)
+    return dt
 
 
 def filter_cost(c: Loaded, params: TrackerParams) -> tuple[float, float]:

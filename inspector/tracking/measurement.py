@@ -15,7 +15,8 @@ depths along it::
     d = (d_net / s_net² + d_st / s_st²) / (1 / s_net² + 1 / s_st²),   s² = 1 / (1/s_net² + 1/s_st²)
     s_net = depth_m + depth_per_m * range,   s_st = stereo_per_m2 * range²
 
-The covariance is ``s_lat² (I - b b^T) + s² b b^T`` with ``s_lat = lateral_rad * range``. The
+The covariance is ``s_lat² (I - b b^T) + s² b b^T`` with ``s_lat = lateral_rad * range``; every
+sigma is multiplied by ``1 + score_noise * (1 - score)``, so a doubtful detection counts less. The
 stereo depth is left out when the variant gives no cam1 pixel, when the rays miss each other by
 more than ``stereo_max_gap_m`` (a wrong cam1 pixel) or when ``stereo_per_m2`` is 0.
 
@@ -120,13 +121,15 @@ def measurements(
     for k, c in enumerate(candidates):
         p = c.tip_cam0
         rng = float(np.sqrt(p @ p))
-        lat = params.lateral_rad * rng
-        s_net = params.depth_m + params.depth_per_m * rng
+        # A less certain detection is a noisier one: sigmas grow as the score falls.
+        m = 1.0 + params.score_noise * (1.0 - float(np.clip(c.score, 0.0, 1.0)))
+        lat = params.lateral_rad * rng * m
+        s_net = (params.depth_m + params.depth_per_m * rng) * m
         net = Measurement(c, p, ray_covariance(p, lat, s_net), "network")
         if not np.isfinite(stereo_depth[k]):
             out.append(net)
             continue
-        s_st = params.stereo_per_m2 * rng * rng
+        s_st = params.stereo_per_m2 * rng * rng * m
         w_net, w_st = 1.0 / s_net**2, 1.0 / s_st**2
         d = (rng * w_net + stereo_depth[k] * w_st) / (w_net + w_st)
         z = p * (d / rng)

@@ -41,6 +41,7 @@ class TrackerParams:
         stereo_per_m2: noise of the stereo depth (the detection's two tip pixels triangulated)
             per squared metre of range, 1/m; 0 leaves the stereo depth out.
         stereo_max_gap_m: the two pixels' rays must pass closer than this for a stereo depth.
+        score_noise: a detection's sigmas are multiplied by ``1 + score_noise * (1 - score)``.
         corr_tau_s: time constant of the detector's persistent error (``state.e``), seconds;
             0 treats every detection's error as independent of the last.
         corr_lateral_rad: its stationary sigma across the line of sight, rad.
@@ -93,6 +94,7 @@ class TrackerParams:
     depth_per_m: float = 0.0
     stereo_per_m2: float = 0.08
     stereo_max_gap_m: float = 0.02
+    score_noise: float = 0.0
     corr_tau_s: float = 0.3
     corr_lateral_rad: float = 0.004
     corr_along_m: float = 0.015
