@@ -119,6 +119,8 @@ def evaluate(loaded: list[Loaded], params: TrackerParams) -> dict[str, Any]:
     geo = {m: [] for m in ("causal", "smoothed")}
     per_capture = []
     frames = compared = 0
+    domain_frames = 0
+    covered = {m: 0 for m in METHODS}
     latency = []
     for c in loaded:
         est, run = estimates(c, params)
@@ -126,8 +128,11 @@ def evaluate(loaded: list[Loaded], params: TrackerParams) -> dict[str, Any]:
         latency.append(run.result.latency_s)
         pt = c.truth[:, :3, 3]
         same = c.domain.copy()
+        domain_frames += int(c.domain.sum())
         for m in METHODS:
-            same &= np.isfinite(tips[m]).all(axis=1)
+            has = np.isfinite(tips[m]).all(axis=1)
+            covered[m] += int((c.domain & has).sum())
+            same &= has
         frames += len(same)
         compared += int(same.sum())
         row = {"capture": c.capture.name, "frames": int(same.sum())}
@@ -148,7 +153,13 @@ def evaluate(loaded: list[Loaded], params: TrackerParams) -> dict[str, Any]:
                 ypr_err[m].append(np.abs(_wrap(a - b)))
                 geo[m].append(rotation_angle(R[ok], c.truth[ok, :3, :3]))
         per_capture.append(row)
-    out: dict[str, Any] = {"frames": frames, "frames_compared": compared, "xyz_err_mm": {}}
+    out: dict[str, Any] = {
+        "frames": frames,
+        "frames_in_domain": domain_frames,
+        "frames_with_estimate": covered,
+        "frames_compared": compared,
+        "xyz_err_mm": {},
+    }
     for m in METHODS:
         e = np.concatenate(err[m])
         out["xyz_err_mm"][m] = {"mean": float(e.mean()), "p95": float(np.percentile(e, 95))}
@@ -357,7 +368,10 @@ def main() -> int:
         _table(res),
         "",
         f"- frames compared: {res['frames_compared']} of {res['frames']} ({len(loaded)} captures,"
-        f" users {sorted({x.capture.user for x in loaded})})",
+        f" users {sorted({x.capture.user for x in loaded})}); in the detector's domain (true tip"
+        f" in cam0's image, within 1 m): {res['frames_in_domain']}, of which the per-frame model"
+        f" gives a tip on {res['frames_with_estimate']['per_frame']}, the causal track on "
+        f"{res['frames_with_estimate']['causal']}",
         "- causal / per-frame mean 3D error: "
         f"**{e['causal']['mean'] / e['per_frame']['mean']:.2f}** (target <= 0.5); smoothed / "
         f"causal: {e['smoothed']['mean'] / e['causal']['mean']:.2f}",
