@@ -1,9 +1,12 @@
 """The tracker's settings: noise models, gates, initialisation and bridging limits.
 
 ``TrackerParams`` is a frozen dataclass with ``from_json`` / ``to_json`` (it is written into
-every track file's metadata, so a track can be reproduced). The defaults are the values chosen by
-``bench/track.py --tune`` on validation users (19 and 20, captures the bundled detector never
-trained on, new seeds); the held-out test users 15 and 16 never took part in the choice.
+every track file's metadata, so a track can be reproduced). The defaults of the detection noise,
+the persistent error, the box, the gate and the motion noise are the values chosen by
+``bench/track.py --tune`` (coordinate descent on the causal mean 3D error) on validation users 19
+and 20: captures with new seeds of two users the bundled detector trained on (every user but the
+test users 15 and 16 took part in its training); the test users never took part in the choice.
+The IMU noise values are a MEMS data sheet's order of magnitude, not tuned.
 
 IMU noise: white-noise standard deviations per sample at the IMU's rate and bias random walks,
 as an IMU's data sheet gives them; the tracker turns them into noise densities with the measured
@@ -89,7 +92,7 @@ class TrackerParams:
             halved every this many seconds without an accepted detection.
     """
 
-    lateral_rad: float = 0.012
+    lateral_rad: float = 0.016
     depth_m: float = 0.03
     depth_per_m: float = 0.0
     stereo_per_m2: float = 0.08
@@ -97,9 +100,9 @@ class TrackerParams:
     score_noise: float = 0.0
     corr_tau_s: float = 0.3
     corr_lateral_rad: float = 0.004
-    corr_along_m: float = 0.015
+    corr_along_m: float = 0.01
     orientation_rad: float = 0.15
-    box_rad: float = 0.012
+    box_rad: float = 0.06
     box_gate_d2: float = 18.47
     box_every: int = 3
     min_score: float = 0.2
@@ -113,7 +116,7 @@ class TrackerParams:
     accel_bias_walk: float = 0.005
     gyro_bias0: float = 0.01
     accel_bias0: float = 0.1
-    motion_accel: float = 0.003
+    motion_accel: float = 0.001
     motion_gyro: float = 0.002
     cv_accel: float = 6.0
     cv_gyro: float = 3.0
