@@ -186,6 +186,55 @@ def evaluate(loaded: list[Loaded], params: TrackerParams) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------------------
+# The detector's errors: why the measurement model is what it is
+
+
+def detector_errors(loaded: list[Loaded]) -> dict[str, Any]:
+    """The per-frame tip's error in cam0's ray frame (along the line of sight and across it),
+    of the network's depth and of the stereo depth of its two pixels, with the along-ray
+    error's autocorrelation at a few lags (frames; pooled over captures, domain frames)."""
+    params = TrackerParams()
+    rows: dict[str, list[np.ndarray]] = {"network": [], "stereo": [], "lateral": []}
+    lags = (1, 3, 10, 30)
+    acf: dict[str, dict[int, list[float]]] = {k: {g: [] for g in lags} for k in rows}
+    for c in loaded:
+        pt = c.truth[:, :3, 3]
+        b = pt / np.linalg.norm(pt, axis=1, keepdims=True)
+        net = np.full(len(pt), np.nan)
+        st = np.full(len(pt), np.nan)
+        lat = np.full(len(pt), np.nan)
+        for k, cands in enumerate(c.inputs.candidates):
+            if not cands or not c.domain[k]:
+                continue
+            e = cands[0].tip_cam0 - pt[k]
+            net[k] = e @ b[k]
+            lat[k] = np.linalg.norm(e - (e @ b[k]) * b[k])
+            for m in measurements([cands[0]], params, c.inputs.rig):
+                if m.depth == "stereo":
+                    st[k] = (m.z - pt[k]) @ b[k]
+        for name, v in (("network", net), ("stereo", st), ("lateral", lat)):
+            rows[name].append(v)
+            x = v - np.nanmean(v)
+            for g in lags:
+                a, bb = x[:-g], x[g:]
+                ok = np.isfinite(a) & np.isfinite(bb)
+                if ok.sum() > 20:
+                    acf[name][g].append(float(np.corrcoef(a[ok], bb[ok])[0, 1]))
+    out: dict[str, Any] = {}
+    for name, vs in rows.items():
+        v = np.concatenate(vs) * 1000
+        v = v[np.isfinite(v)]
+        out[name] = {
+            "n": int(len(v)),
+            "mean_abs_mm": float(np.abs(v).mean()),
+            "median_abs_mm": float(np.median(np.abs(v))),
+            "p95_abs_mm": float(np.percentile(np.abs(v), 95)),
+            "autocorrelation": {g: float(np.mean(acf[name][g])) for g in lags},
+        }
+    return out
+
+
+# ------------------------------------------------------------------------------------------
 # Cost: the causal filter per frame vs the model's inference per frame, interleaved
 
 
@@ -340,6 +389,9 @@ def main() -> int:
     ap.add_argument("--split", choices=["test", "val"], default="test")
     ap.add_argument("--params", type=Path, default=None, help="tracker parameters (JSON)")
     ap.add_argument("--cost-repeats", type=int, default=3)
+    ap.add_argument(
+        "--errors", action="store_true", help="print the detector's error statistics and exit"
+    )
     ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
     ap.add_argument("--record", action="store_true", help="append the figures to RESULTS.md")
     args = ap.parse_args()
@@ -357,6 +409,14 @@ def main() -> int:
         return 0
     caps = [c for c in captures() if c.split == args.split]
     loaded = [load(args.data, c, args.ckpt) for c in caps]
+    if args.errors:
+        for name, st in detector_errors(loaded).items():
+            ac = ", ".join(f"lag {g}: {v:.2f}" for g, v in st["autocorrelation"].items())
+            print(
+                f"{name}: n {st['n']}, |error| mean {st['mean_abs_mm']:.1f} mm, median "
+                f"{st['median_abs_mm']:.1f}, p95 {st['p95_abs_mm']:.1f}; autocorrelation {ac}"
+            )
+        return 0
     load_avg = os.getloadavg()[0]
     res = evaluate(loaded, params)
     seq0, _ = paths(args.data, caps[0], args.ckpt)
