@@ -205,3 +205,19 @@ def test_a_full_disk_gives_one_line_and_keeps_the_old_output(
     assert err.startswith(f"inspector track: error: {out}: disk full") and err.count("\n") == 1
     assert out.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["t.mcap"]  # no temporary left behind
+
+
+def test_the_committed_sample_track_is_the_samples() -> None:
+    """recordings/sample.track-ssdaf-stereo3d.mcap: the sample's predictions, tracked."""
+    root = Path(__file__).resolve().parents[2] / "recordings"
+    with (
+        SequenceReader(root / "sample.mcap") as seq,
+        SequenceReader(root / "sample.track-ssdaf-stereo3d.mcap") as track,
+    ):
+        src = SequenceSource(seq, [track])
+        meta = track.metadata["prediction"]
+        recs = list(track.predictions())
+    assert src.sources[0].name == "track-ssdaf-stereo3d"
+    assert meta["tracker"]["source_predictions"] == "sample.pred-ssdaf-stereo3d.mcap"
+    assert meta["tracker"]["motion_model"] == "imu" and len(recs) == 60
+    assert all(p.best is not None and p.best.q_cam0_tip_xyzw is not None for p in recs)
