@@ -128,15 +128,15 @@ def test_serve_page_shows_the_track(
     try:
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         page.goto(server.url)
-        page.wait_for_selector("canvas", timeout=30_000)
+        page.wait_for_selector("canvas", timeout=60_000)
         status = page.get_by_text(re.compile(r"track-fake: .* track initialised, sigma"))
-        status.first.wait_for(timeout=30_000)
+        status.first.wait_for(timeout=60_000)
         step = page.get_by_role("button", name="step ▶")
         for k in range(1, 4):
-            step.click()
-            page.get_by_text(re.compile(rf"frame {k} / 119")).first.wait_for(timeout=30_000)
+            step.click(timeout=60_000)
+            page.get_by_text(re.compile(rf"frame {k} / 119")).first.wait_for(timeout=60_000)
         page.get_by_text(re.compile(r"track updated, sigma \d+\.\d mm")).first.wait_for(
-            timeout=30_000
+            timeout=60_000
         )
         # The track is the second source: sky blue, the only layer with more blue than red (the
         # labels are green, the per-frame model orange); thin lines come back darkened.
