@@ -30,7 +30,8 @@ process: ``e' = a e + w`` with ``a = exp(-dt / corr_tau_s)`` and ``w`` of covari
 ``(1 - a²) Sigma_e``, ``Sigma_e`` the stationary covariance in the ray frame (``corr_lateral_rad``
 across, ``corr_along_m`` along). SSD-AF's depth errors are strongly correlated from frame to
 frame (bench/RESULTS.md, ``bench/track.py --errors``: autocorrelation 0.7 along the ray at one
-frame, 0.5 at three, gone after about ten): without this state a filter takes a slowly drifting error for motion.
+frame, 0.5 at three, gone after about ten): without this state a filter takes a slowly drifting
+error for motion.
 """
 
 from __future__ import annotations
