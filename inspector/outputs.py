@@ -49,6 +49,7 @@ __all__ = [
     "output_error",
     "remove_stale_temporaries",
     "same_file",
+    "temporaries_of",
     "write_bytes",
     "write_json",
     "write_text",
@@ -172,8 +173,7 @@ def check_output(
             same_name = os.path.abspath(hit) == os.path.abspath(target)
             how = "" if same_name else " (a hard link or another path to it)"
             raise InputError(
-                f"the output is the input {hit}{how}; it would be overwritten: choose another "
-                "output name",
+                f"the output would overwrite the input {hit}{how}: choose another output name",
                 path=target,
             )
     folder = path.parent
@@ -186,7 +186,7 @@ def check_output(
         except OSError as exc:
             raise _os_error(exc, folder, creating_folder=True) from None
     elif not stat.S_ISDIR(fst.st_mode):
-        raise InputError("the output's folder is not a folder", path=folder)
+        raise InputError("output folder does not exist (that path is a file)", path=folder)
     elif not os.access(folder, os.W_OK | os.X_OK):
         if _read_only_fs(folder):
             raise InputError("output folder is on a read-only file system", path=folder)
@@ -322,6 +322,24 @@ def _pid_alive(pid: int) -> bool:
     except (PermissionError, OverflowError):
         return True  # another user's process (or nonsense): leave its file alone
     return True
+
+
+def temporaries_of(target: PathLike) -> list[Path]:
+    """Temporaries of ``target`` beside it (of running or killed writers), oldest first."""
+    path = Path(target)
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return []
+    found = []
+    for entry in entries:
+        m = _TMP_RE.match(entry.name)
+        if m is not None and m["name"] == path.name:
+            try:
+                found.append((entry.stat().st_mtime, Path(entry.path)))
+            except OSError:
+                continue
+    return [p for _, p in sorted(found)]
 
 
 def remove_stale_temporaries(target: PathLike) -> list[Path]:

@@ -19,6 +19,11 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "-o", "--output", type=Path, required=True, help="where to write the rebuilt file"
         )
+        parser.add_argument(
+            "--foreign",
+            action="store_true",
+            help="also re-index an MCAP file that is not an hmd-inspector recording",
+        )
         parser.set_defaults(func=_recover)
     else:  # pragma: no cover - cli.COMMANDS names only these two
         raise ValueError(name)
@@ -38,9 +43,14 @@ def _info(args: argparse.Namespace) -> int:
 def _recover(args: argparse.Namespace) -> int:
     from inspector.recording import recover
 
-    report = recover(args.broken, args.output)
+    report = recover(args.broken, args.output, foreign=args.foreign)
     state = "complete (re-indexed)" if report.source_complete else "truncated"
-    print(f"{args.broken}: {state}; wrote {args.output}")
+    what = (
+        "a foreign MCAP file (not an hmd-inspector recording), re-indexed as asked"
+        if report.foreign
+        else f"{report.kind} recording"
+    )
+    print(f"{args.broken}: {what}, {state}; wrote {args.output}")
     print(f"  frames saved           {report.frames_saved}")
     print(f"  last good timestamp    {report.last_good_timestamp_ns} ns")
     print(f"  messages saved         {report.messages_saved} in {len(report.topics)} topics")
@@ -49,4 +59,11 @@ def _recover(args: argparse.Namespace) -> int:
         print(f"  bytes dropped          {report.bytes_dropped} (damaged tail: {report.error})")
     if report.unpaired_images_dropped:
         print(f"  unpaired images dropped {report.unpaired_images_dropped}")
+    print("  saved per topic (messages, last time, behind the newest saved message):")
+    width = max((len(t) for t in report.topics), default=0)
+    for topic in sorted(report.topics):
+        print(
+            f"    {topic:{width}s} {report.topics[topic]:8d}  {report.last_ns[topic]} ns  "
+            f"{report.lag_s(topic):7.3f} s"
+        )
     return 0

@@ -137,6 +137,7 @@ def _synth(args: argparse.Namespace) -> int:
         lighting=args.lighting,
         calibration_only=args.calibration_only,
         image_format=args.image_format,
+        handeye_views=args.handeye_views,
     )
     cfg.validate()
     sim = SequenceSimulator(cfg)
@@ -146,7 +147,12 @@ def _synth(args: argparse.Namespace) -> int:
     with tqdm(
         total=total, unit="frame", file=sys.stderr, disable=args.no_progress, desc=args.output.name
     ) as bar:
-        summary = sim.write(args.output, progress=lambda n: bar.update(n - bar.n))
+        summary = sim.write(
+            args.output,
+            progress=lambda n: bar.update(n - bar.n),
+            keep_partial=False,
+            clean_stale=True,
+        )
     states = ", ".join(f"{k} {v}" for k, v in summary.vicon_states.items() if v)
     print(
         f"wrote {summary.path}: {summary.kind}, {summary.frames} frames, lighting "
@@ -157,15 +163,11 @@ def _synth(args: argparse.Namespace) -> int:
 
 
 def _check_output(path: Path) -> None:
+    from inspector.outputs import check_output
+
     if path.is_dir():
         raise InputError("output path is a folder; give a .mcap file name", path=path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError("output folder does not exist", path=parent)
-    import os
-
-    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        raise InputError("output path is not writable", path=path)
+    check_output(path)
 
 
 def _dataset(args: argparse.Namespace) -> int:
@@ -188,7 +190,9 @@ def _dataset(args: argparse.Namespace) -> int:
         size=parse_size(args.size),
         lighting=args.lighting,
         image_format=args.image_format,
+        handeye_views=args.handeye_views,
     )
+    template.validate()
     jobs = plan(users, patterns, controllers, template)
     bar = tqdm(total=len(jobs), unit="file", file=sys.stderr, disable=args.no_progress)
 

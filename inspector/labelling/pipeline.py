@@ -4,16 +4,18 @@ Steps: read the measured streams; estimate the clock model, the hand-eye and the
 calibrations (from the raw file's calibration captures or the files given); label every frame
 (``labels.compute_labels``); write a new file holding the raw streams copied byte for byte (same
 ``sequence_id``) plus ``/labels``, ``/cam0/annotations``, ``/cam1/annotations``, ``/tf`` and the
-``labelling`` metadata record. The output is written to a temporary file in the destination
-folder and renamed over the destination when complete, so a failure never leaves a half file
-under the final name, and the input is never written to.
+``labelling`` metadata record. The new streams are interleaved with the copied ones in log-time
+order, so a truncated labelled file keeps the labels up to about a second before the cut. The
+output is written to a temporary file in the destination folder and renamed over the destination
+when complete (`SequenceWriter` with ``keep_partial=False``), so a failure or a kill never leaves
+a half file under the final name and never replaces what was there; an output that is one of the
+inputs (by inode: a hard link too) is refused before any work.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,6 +25,7 @@ import numpy as np
 from inspector.errors import InputError, RecordingError
 from inspector.geometry.conventions import T_to_list
 from inspector.geometry.transforms import se3_inverse
+from inspector.outputs import check_output
 from inspector.recording import schema as s
 from inspector.recording.reader import SequenceReader
 from inspector.recording.writer import SequenceWriter
@@ -164,17 +167,16 @@ def label_capture(
         progress: called as ``progress(done, total)`` while frames are written.
 
     Raises:
-        InputError: missing files, output equal to the input.
+        InputError: missing files, an output that is one of the inputs (by inode).
         RecordingError: a malformed input stream.
         CalibrationError: a calibration cannot be estimated.
+        OutputError: the output cannot be written (disk full...): nothing is replaced.
     """
     raw_path, out_path = Path(raw_path), Path(out_path)
     if not raw_path.is_file():
         raise InputError("raw capture not found", path=raw_path)
-    if out_path.exists() and out_path.resolve() == raw_path.resolve():
-        raise InputError("the output would overwrite the input; choose another -o", path=out_path)
-    if not out_path.parent.is_dir():
-        raise InputError("output folder does not exist", path=out_path.parent)
+    inputs = [raw_path, handeye_path, tip_path]
+    check_output(out_path, inputs=inputs)
     with SequenceReader(raw_path) as reader:
         if reader.kind != "raw":
             raise RecordingError(
@@ -226,44 +228,30 @@ def label_capture(
             counts=labels.cleaning.counts(),
             labels=labels,
         )
-        tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
-        try:
-            _write(reader, tmp, rig, labels, report, progress)
-            os.replace(tmp, out_path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        _write(reader, out_path, inputs, rig, labels, report, progress)
     return report
 
 
-def _write(
-    reader,
-    tmp: Path,
-    rig,
-    labels: FrameLabels,
-    report: LabelReport,
-    progress: Callable[[int, int], None] | None,
-) -> None:
-    # Images are copied as stored; raw (mono8) images keep their zstd chunks.
-    storage = "raw" if reader.num_frames and reader.image_storage() == "raw" else "png"
-    with SequenceWriter(
-        tmp, kind="labelled", rig=rig, sequence_id=reader.sequence_id, image_format=storage
-    ) as w:
-        w.copy_metadata(reader)
-        w.copy_messages(reader)
-        T_cam1_cam0 = se3_inverse(rig.T_cam0_cam1)
-        n = len(labels)
-        for i in range(n):
+def _label_writes(
+    rig, labels: FrameLabels, progress: Callable[[int, int], None] | None
+) -> Iterator[tuple[int, Callable[[SequenceWriter], None]]]:
+    """(timestamp_ns, write) of each frame's label, annotations and /tf, in time order."""
+    T_cam1_cam0 = se3_inverse(rig.T_cam0_cam1)
+    n = len(labels)
+
+    def frame(i: int) -> Callable[[SequenceWriter], None]:
+        def write(w: SequenceWriter) -> None:
             rec = labels.record(i)
             ts = int(labels.timestamp_ns[i])
             w.write_json(s.TOPIC_LABELS, ts, rec)
             T0 = labels.T_cam0_tip[i]
             kept = rec["kept"]
-            for cam, topic, T in (
-                (rig.cam0, s.TOPIC_CAM0_ANNOTATIONS, T0),
-                (rig.cam1, s.TOPIC_CAM1_ANNOTATIONS, T_cam1_cam0 @ T0),
+            for k, (cam, topic, T) in enumerate(
+                (
+                    (rig.cam0, s.TOPIC_CAM0_ANNOTATIONS, T0),
+                    (rig.cam1, s.TOPIC_CAM1_ANNOTATIONS, T_cam1_cam0 @ T0),
+                )
             ):
-                k = 0 if topic == s.TOPIC_CAM0_ANNOTATIONS else 1
                 w.write_image_annotations(
                     topic,
                     ts,
@@ -274,4 +262,34 @@ def _write(
             )
             if progress is not None:
                 progress(i + 1, n)
+
+        return write
+
+    for i in range(n):
+        yield int(labels.timestamp_ns[i]), frame(i)
+
+
+def _write(
+    reader,
+    out_path: Path,
+    inputs: list,
+    rig,
+    labels: FrameLabels,
+    report: LabelReport,
+    progress: Callable[[int, int], None] | None,
+) -> None:
+    # Images are copied as stored; raw (mono8) images keep their zstd chunks.
+    storage = "raw" if reader.num_frames and reader.image_storage() == "raw" else "png"
+    with SequenceWriter(
+        out_path,
+        kind="labelled",
+        rig=rig,
+        sequence_id=reader.sequence_id,
+        image_format=storage,
+        inputs=inputs,
+        keep_partial=False,
+        clean_stale=True,
+    ) as w:
+        w.copy_metadata(reader)
+        w.copy_messages(reader, interleave=_label_writes(rig, labels, progress))
         w.add_metadata(LABELLING_META, report.metadata())

@@ -97,7 +97,16 @@ class McapFile:
     def __init__(self, path: str | Path, *, cache_chunks: int = 4) -> None:
         self.path = Path(path)
         if not self.path.exists():
-            raise InputError("no such file", path=self.path)
+            from inspector.outputs import temporaries_of
+
+            left = temporaries_of(self.path)
+            hint = (
+                f"; a writer killed while writing it left {left[-1]}: rebuild it with "
+                f"`inspector recover {left[-1]} -o {self.path}`"
+                if left
+                else ""
+            )
+            raise InputError(f"no such file{hint}", path=self.path)
         if not self.path.is_file():
             raise InputError("not a file", path=self.path)
         try:
@@ -171,6 +180,12 @@ class McapFile:
     def close(self) -> None:
         self._cache.clear()
         self._fh.close()
+
+    def __enter__(self) -> McapFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     # ---------------------------------------------------------------------------------------
     # Summary-level queries
@@ -363,6 +378,30 @@ class McapFile:
                         end = pos + _REC_HEAD.size + length
                         yield RawMessage(cid, seq, log_time, pub, view[body:end])
                 pos += _REC_HEAD.size + length
+
+    def iter_time_order(self, channel_ids: set[int] | None = None) -> Iterator[RawMessage]:
+        """Every message (of ``channel_ids``) in log-time order, ties in file order.
+
+        Located through the message indexes and fetched through the chunk cache: a file written
+        in time order is read chunk after chunk; one whose streams were written apart (a
+        stream in the last chunks) costs re-reads of the chunks involved, never all in memory.
+        """
+        cids = set(self.channels) if channel_ids is None else set(channel_ids)
+        topics = sorted({self.channels[c].topic for c in cids if c in self.channels})
+        self.index_topics(topics)
+        locs = [self._locations[t] for t in topics]
+        if not locs:
+            return
+        times = np.concatenate([loc.times_ns for loc in locs])
+        chunks = np.concatenate([loc.chunk for loc in locs])
+        offsets = np.concatenate([loc.offset for loc in locs])
+        order = np.lexsort((offsets, chunks, times))
+        multi = any(len(self.topic_channels[t]) > 1 for t in topics)
+        for k in order:
+            msg = self.message_at(int(chunks[k]), int(offsets[k]))
+            if multi and msg.channel_id not in cids:
+                continue
+            yield msg
 
     def describe(self) -> dict[str, Any]:
         """Header and chunk facts (library, profile, chunk count, compression)."""

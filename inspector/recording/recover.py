@@ -4,13 +4,19 @@ A writer killed by SIGKILL (or a crash, or a full disk) leaves a file with a val
 summary or footer. `recover` reads it front to back with `mcap`'s non-seeking `StreamReader`,
 keeps every record up to the first incomplete or damaged one (a chunk counts only if it
 decompresses to its declared size and matches its CRC), drops a trailing camera image whose pair
-was lost, and writes a new, fully indexed file. The source is never modified.
+was lost, and writes a new, fully indexed file. The source is never modified, and the output
+goes through `inspector.outputs` (temporary name, fsync, rename; an output that is the source,
+by inode, is refused).
+
+Only recordings this project wrote are rebuilt (their ``hmd_inspector`` metadata record, written
+before any message, survives any truncation); another MCAP file is refused unless
+``foreign=True``, and the report then says plainly that a foreign file was re-indexed.
 """
 
 from __future__ import annotations
 
+import json
 import logging
-import os
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -35,6 +41,7 @@ from mcap.writer import Writer as McapWriter
 
 from inspector import __version__
 from inspector.errors import InputError, RecordingError
+from inspector.outputs import AtomicOutput, check_output
 
 from . import schema as s
 from .mcapfile import MCAP_MAGIC
@@ -57,7 +64,10 @@ class RecoveryReport:
         source_complete: True when the source already had its footer (it is re-indexed anyway).
         unpaired_images_dropped: trailing images whose other camera's image was lost.
         topics: message count per topic in the rebuilt file.
+        last_ns: per topic, the log time of its last message in the rebuilt file.
         error: why reading stopped (the damaged tail), or None.
+        foreign: the source is not an hmd-inspector recording (re-indexed as asked).
+        kind: the source's kind (``raw``, ``labelled``...), None for a foreign file.
     """
 
     frames_saved: int = 0
@@ -68,7 +78,16 @@ class RecoveryReport:
     source_complete: bool = False
     unpaired_images_dropped: int = 0
     topics: dict[str, int] = field(default_factory=dict)
+    last_ns: dict[str, int] = field(default_factory=dict)
     error: str | None = None
+    foreign: bool = False
+    kind: str | None = None
+
+    def lag_s(self, topic: str) -> float:
+        """How far ``topic``'s last saved message is behind the newest saved message, seconds."""
+        if not self.last_ns or topic not in self.last_ns:
+            return 0.0
+        return (max(self.last_ns.values()) - self.last_ns[topic]) / 1e9
 
 
 def _check_chunk(chunk: Chunk) -> None:
@@ -82,43 +101,58 @@ def _check_chunk(chunk: Chunk) -> None:
             raise McapError("chunk CRC mismatch")
 
 
-def recover(src: str | Path, dst: str | Path) -> RecoveryReport:
+def recover(src: str | Path, dst: str | Path, *, foreign: bool = False) -> RecoveryReport:
     """Rebuilds ``src`` (truncated or not) into a fully indexed ``dst``.
 
     Two passes over ``src``, one chunk in memory at a time: the first finds the complete records
     and which image pairs are whole, the second copies those records into ``dst`` (written to a
     temporary name, then renamed, so a failed recovery leaves no half file).
 
+    Args:
+        foreign: also re-index an MCAP file that is not an hmd-inspector recording.
+
     Raises:
-        InputError: ``src`` missing, or ``dst`` is ``src``.
-        RecordingError: ``src`` is not an MCAP file (no magic) or holds no complete record.
+        InputError: ``src`` missing or a folder, or ``dst`` is ``src`` (by inode).
+        RecordingError: ``src`` is not an MCAP file (no magic), holds no complete record, or is
+            not an hmd-inspector recording (without ``foreign``).
+        OutputError: ``dst`` cannot be written (disk full...); nothing is replaced.
     """
     src, dst = Path(src), Path(dst)
-    if not src.is_file():
+    if not src.exists():
         raise InputError("no such file", path=src)
+    if not src.is_file():
+        raise InputError("not a file", path=src)
     if dst.exists() and dst.resolve() == src.resolve():
         raise InputError("the output must be a different file from the input", path=dst)
-    if not dst.parent.is_dir():
-        raise InputError("output folder does not exist", path=dst.parent)
-    with open(src, "rb") as fh:
-        if fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise RecordingError(
-                "not an MCAP file (it does not start with the MCAP magic bytes)", path=src
-            )
+    check_output(dst, inputs=[src])
+    try:
+        with open(src, "rb") as fh:
+            head = fh.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise InputError(f"cannot read the file: {exc.strerror}", path=src) from None
+    if head != MCAP_MAGIC:
+        raise RecordingError(
+            "not an MCAP file (it does not start with the MCAP magic bytes)", path=src
+        )
     scan = _scan(src)
     report = scan.report
     if scan.header is None:
         raise RecordingError("no complete MCAP record could be read", path=src)
+    hmd = next((m for m in scan.metadata if m.name == s.META_HMD), None)
+    report.foreign = hmd is None
+    report.kind = None if hmd is None else hmd.metadata.get("kind")
+    if report.foreign and not foreign:
+        raise RecordingError(
+            f"not an hmd-inspector recording (no {s.META_HMD!r} metadata record, which every "
+            "recording of ours holds before its first message): nothing recovered; use "
+            "`mcap recover` for other MCAP files, or --foreign to re-index it anyway",
+            path=src,
+        )
     paired = scan.image_times[s.TOPIC_CAM0_IMAGE] & scan.image_times[s.TOPIC_CAM1_IMAGE]
     report.frames_saved = len(paired)
     report.last_good_timestamp_ns = max(paired) if paired else None
-    tmp = dst.with_name(dst.name + ".recovering")
-    try:
+    with AtomicOutput(dst, inputs=[src], clean_stale=True) as tmp:
         _write(tmp, src, scan, paired)
-        os.replace(tmp, dst)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     log.info(
         "recovered %s -> %s: %d frames, %d messages",
         src,
@@ -208,15 +242,6 @@ def _write(path: Path, src: Path, scan: _Scan, paired: set[int]) -> None:
         w.start(profile=scan.header.profile, library=f"hmd-inspector/{__version__} recover")
         for rec in scan.metadata:
             w.add_metadata(rec.name, dict(rec.metadata))
-        w.add_metadata(
-            s.META_RECOVERY,
-            {
-                "source": src.name,
-                "frames_saved": str(report.frames_saved),
-                "last_good_timestamp_ns": str(report.last_good_timestamp_ns),
-                "bytes_dropped": str(report.bytes_dropped),
-            },
-        )
         sids: dict[int, int] = {}
         for sid, sch in sorted(scan.schemas.items()):
             sids[sid] = w.register_schema(name=sch.name, encoding=sch.encoding, data=sch.data)
@@ -245,6 +270,7 @@ def _write(path: Path, src: Path, scan: _Scan, paired: set[int]) -> None:
             )
             report.messages_saved += 1
             report.topics[ch.topic] = report.topics.get(ch.topic, 0) + 1
+            report.last_ns[ch.topic] = max(report.last_ns.get(ch.topic, 0), msg.log_time)
 
         for n, rec in enumerate(_records(fh, size, None)):
             if n >= scan.records:
@@ -257,4 +283,21 @@ def _write(path: Path, src: Path, scan: _Scan, paired: set[int]) -> None:
                 put(rec)
             elif isinstance(rec, Attachment):
                 w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
+        w.add_metadata(
+            s.META_RECOVERY,
+            {
+                "source": src.name,
+                "frames_saved": str(report.frames_saved),
+                "last_good_timestamp_ns": str(report.last_good_timestamp_ns),
+                "bytes_dropped": str(report.bytes_dropped),
+                "foreign": json.dumps(report.foreign),
+                "topics": json.dumps(
+                    {
+                        t: {"messages": n, "last_ns": report.last_ns[t]}
+                        for t, n in report.topics.items()
+                    },
+                    sort_keys=True,
+                ),
+            },
+        )
         w.finish()

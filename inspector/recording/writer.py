@@ -2,12 +2,19 @@
 
 The file is complete or recoverable at every moment:
 
+- it is written under a temporary name beside the target (``.<name>.<pid>.<hex>.tmp``, see
+  `inspector.outputs`) and renamed over the target by `close()`, so the target holds either what
+  it held before or a complete recording, never a half file;
 - metadata records (``hmd_inspector``, ``calibration`` and the caller's) are written and flushed
   right after the MCAP header, before any message;
-- chunks are small (1 MiB) and the chunk in progress is flushed at least every second, so a
-  SIGKILL loses at most about a second of data and `recover` rebuilds the rest;
-- Ctrl-C and SIGTERM close the file properly (see `_signals`), as does leaving the ``with`` block
-  by an exception, and interpreter exit.
+- chunks are small (1 MiB) and span at most one second of log time, and the chunk in progress
+  is flushed at least every second, so a SIGKILL loses at most about a second of every stream
+  written in log-time order: the temporary it leaves is rebuilt by `inspector recover TMP -o
+  FIXED`;
+- Ctrl-C and SIGTERM close the file properly (see `_signals`), as do leaving the ``with`` block
+  by an exception and interpreter exit; with ``keep_partial=False`` (outputs that can be made
+  again, as every command's) they discard the temporary instead and the target is untouched;
+- a file-system failure (disk full, read-only) raises a one-line `OutputError`.
 
 Every write validates its input first and raises `RecordingError` (naming file, topic, frame or
 field) before anything is written, so bad input never corrupts what is already in the file.
@@ -20,7 +27,8 @@ import logging
 import sys
 import time
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -37,8 +45,9 @@ from mcap.writer import Writer as McapWriter
 from numpy.typing import ArrayLike
 
 from inspector import __version__
-from inspector.errors import InputError, RecordingError
+from inspector.errors import InputError, InspectorError, OutputError, RecordingError
 from inspector.geometry import StereoRig
+from inspector.outputs import AtomicOutput
 
 from . import _signals
 from . import messages as m
@@ -58,13 +67,18 @@ _COMPRESSION = {
     "none": CompressionType.NONE,
 }
 _IMAGE_KINDS = ("raw", "labelled", "calibration")
+# mcap's own chunking is switched off (chunk size beyond reach): `_add` closes chunks by size
+# and by log-time span.
+_NO_CHUNK_LIMIT = 1 << 62
+_MSG_OVERHEAD = 31  # opcode, length, channel id, sequence, log and publish time
 
 
 class SequenceWriter:
     """Writes a recording; use as a context manager.
 
     Args:
-        path: output ``.mcap`` path (overwritten).
+        path: output ``.mcap`` path, replaced by `close()` (written meanwhile to a temporary
+            name beside it, `temp_path`).
         kind: one of ``raw``, ``labelled``, ``calibration``, ``predictions``, ``audit``.
         rig: the ``StereoRig``; when given, the ``calibration`` metadata record and the
             ``/cam0/calibration``, ``/cam1/calibration`` and ``/tf_static`` topics are written, and
@@ -82,9 +96,21 @@ class SequenceWriter:
             almost all PNG/JPEG that zstd cannot shrink (it saves < 0.1% for ~3% of the write
             cost), ``zstd`` for the others and for ``image_format="raw"``.
         flush_interval_s: the chunk in progress is written out at least this often.
+        max_chunk_span_s: a chunk is closed before it would span more log time than this, so
+            a file cut anywhere keeps every stream written in time order up to about this long
+            before the cut (whatever the write speed: a simulator writes far faster than
+            real time).
+        inputs: the files this recording is made from: the output must not be one of them
+            (compared by inode, `inspector.outputs.check_output`).
+        keep_partial: what an interrupted writer (exception, Ctrl-C, SIGTERM, exit without
+            close) leaves: True (a recorder) closes the file properly and renames it into place;
+            False (an output that can be made again) discards it, leaving the target untouched.
+        clean_stale: first remove temporaries of ``path`` left by killed processes.
 
     Raises:
-        InputError: bad arguments, or the output folder does not exist.
+        InputError: bad arguments, the output folder does not exist, the output is a folder,
+            read-only or one of ``inputs``.
+        OutputError: the file cannot be created (read-only file system, disk full).
 
     A writer is not thread-safe: write from one thread at a time. Signal handling (Ctrl-C,
     SIGTERM) is installed when the first writer opens in the main thread.
@@ -103,7 +129,11 @@ class SequenceWriter:
         chunk_size: int = 1 << 20,
         compression: str = "auto",
         flush_interval_s: float = 1.0,
+        max_chunk_span_s: float = 1.0,
         created_utc: str | None = None,
+        inputs: Iterable[str | Path | None] = (),
+        keep_partial: bool = True,
+        clean_stale: bool = False,
     ) -> None:
         self.path = Path(path)
         if kind not in s.KINDS:
@@ -131,14 +161,15 @@ class SequenceWriter:
             raise InputError(
                 f"a {kind} recording needs the stereo rig (rig=StereoRig)", path=path, field="rig"
             )
-        if not self.path.parent.is_dir():
-            raise InputError("output folder does not exist", path=self.path.parent)
         self.kind = kind
         self.rig = rig
         self.image_format = image_format
         self.jpeg_quality = int(jpeg_quality)
         self.sequence_id = str(sequence_id) if sequence_id is not None else str(uuid.uuid4())
         self._flush_interval_s = float(flush_interval_s)
+        self._chunk_size = int(chunk_size)
+        self._max_span_ns = int(float(max_chunk_span_s) * 1e9)
+        self._keep_partial = bool(keep_partial)
         self._image_size: tuple[int, int] | None = None  # (height, width)
         if rig is not None:
             self._image_size = (int(rig.cam0.height), int(rig.cam0.width))
@@ -170,15 +201,17 @@ class SequenceWriter:
                 )
             records.append((name, self._encode_meta(name, record)))
 
-        try:
-            self._fh = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        except OSError as exc:
-            raise InputError(f"cannot create the file: {exc.strerror}", path=self.path) from None
-        self._mcap = McapWriter(
-            self._fh, chunk_size=int(chunk_size), compression=_COMPRESSION[compression]
-        )
-        self._mcap.start(profile="", library=f"hmd-inspector/{__version__}")
+        self._out = AtomicOutput(self.path, inputs=inputs, clean_stale=clean_stale)
         self._closed = False
+        try:
+            self._fh = open(self._out.tmp, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            self._closed = True
+            self._out.discard()
+            raise self._io_error(exc) from None
+        self._mcap = McapWriter(
+            self._fh, chunk_size=_NO_CHUNK_LIMIT, compression=_COMPRESSION[compression]
+        )
         self._schemas: dict[tuple[str, str, bytes], int] = {}
         self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema name)
         self._static_written = rig is None
@@ -186,9 +219,13 @@ class SequenceWriter:
         self._last_frame_ns = -1
         self._messages = 0
         self._last_flush = time.monotonic()
-        for name, record in records:
-            self._mcap.add_metadata(name, record)
-        self._fh.flush()
+        self._chunk_bytes = 0
+        self._chunk_lo = self._chunk_hi = 0
+        with self._io():
+            self._mcap.start(profile="", library=f"hmd-inspector/{__version__}")
+            for name, record in records:
+                self._mcap.add_metadata(name, record)
+            self._fh.flush()
         _signals.register(self)
 
     # ---------------------------------------------------------------------------------------
@@ -197,8 +234,11 @@ class SequenceWriter:
     def __enter__(self) -> SequenceWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, et: type[BaseException] | None, *exc: object) -> None:
+        if et is None:
+            self.close()
+        else:
+            self.abort()
 
     def __repr__(self) -> str:
         return f"SequenceWriter({str(self.path)!r}, kind={self.kind!r})"
@@ -212,31 +252,96 @@ class SequenceWriter:
         """Image pairs written (or copied) so far."""
         return self._num_frames
 
+    @property
+    def temp_path(self) -> Path:
+        """Where the file is written until `close()` renames it to `path`."""
+        return self._out.tmp
+
     def close(self) -> None:
-        """Writes the summary and footer and closes the file. Idempotent."""
+        """Writes the summary and footer, closes the file and renames it to `path`. Idempotent.
+
+        Raises:
+            OutputError: the file system failed (disk full...); the target is left as it was.
+        """
         if self._closed:
             return
         with _signals.busy():
             if self._closed:
                 return
             try:
-                self._ensure_static(0 if self._last_frame_ns < 0 else self._last_frame_ns)
-                self._mcap.finish()
-                self._fh.flush()
+                with self._io():
+                    self._ensure_static(0 if self._last_frame_ns < 0 else self._last_frame_ns)
+                    self._mcap.finish()
+                    self._fh.flush()
+                    self._closed = True
+                    self._fh.close()
+                self._out.commit()
             finally:
                 self._closed = True
-                self._fh.close()
+                if not self._fh.closed:
+                    self._fh.close()
                 _signals.unregister(self)
         log.debug("closed %s: %d frames, %d messages", self.path, self._num_frames, self._messages)
+
+    def abort(self) -> None:
+        """Ends an interrupted write: `close()` with ``keep_partial``, else the temporary is
+        removed and `path` keeps what it held. Idempotent."""
+        if self._keep_partial:
+            self.close()
+            return
+        if self._closed:
+            return
+        with _signals.busy():
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._fh.close()
+            except OSError:
+                pass
+            self._out.discard()
+            _signals.unregister(self)
+        log.info("discarded the unfinished %s (%s kept what it held)", self._out.tmp, self.path)
 
     def __del__(self) -> None:
         if getattr(self, "_closed", True) or sys.is_finalizing():
             return
         log.warning("%r was not closed; closing it now", self)
         try:
-            self.close()
+            self.abort()
         except Exception:  # never raise from __del__
             log.exception("closing %r failed", self)
+
+    def _io_error(self, exc: BaseException) -> InspectorError:
+        err = self._out.error_for(exc)
+        return err if err is not None else OutputError(f"cannot write: {exc}", path=self.path)
+
+    @contextmanager
+    def _io(self) -> Iterator[None]:
+        """File-system failures become `OutputError`; the writer is then closed: the temporary
+        is removed (or, with ``keep_partial``, kept for `inspector recover`, and said so)."""
+        try:
+            yield
+        except OSError as exc:
+            err = self._io_error(exc)
+            self._closed = True
+            try:
+                self._fh.close()
+            except OSError:
+                pass
+            if self._keep_partial and self._messages:
+                detail = (
+                    f"{err.detail}; what was written so far is in {self._out.tmp} "
+                    f"(inspector recover {self._out.tmp} -o FIXED.mcap)"
+                )
+                err = OutputError(detail, path=self.path)
+                self._out.done = True  # neither renamed nor removed
+            else:
+                self._out.discard()
+                if isinstance(err, OutputError) and err.detail.startswith("disk full"):
+                    err = self._out.error_for(exc) or err  # free space without the temporary
+            _signals.unregister(self)
+            raise err from None
 
     # ---------------------------------------------------------------------------------------
     # Validation helpers
@@ -319,20 +424,38 @@ class SequenceWriter:
         publish_ns: int | None = None,
         sequence: int = 0,
     ) -> None:
-        self._mcap.add_message(
-            channel_id=cid,
-            log_time=ts,
-            data=data,
-            publish_time=ts if publish_ns is None else publish_ns,
-            sequence=sequence,
-        )
-        self._messages += 1
+        with self._io():
+            if self._chunk_bytes and (
+                max(self._chunk_hi, ts) - min(self._chunk_lo, ts) > self._max_span_ns
+            ):
+                self._flush_chunk()
+            self._mcap.add_message(
+                channel_id=cid,
+                log_time=ts,
+                data=data,
+                publish_time=ts if publish_ns is None else publish_ns,
+                sequence=sequence,
+            )
+            if self._chunk_bytes == 0:
+                self._chunk_lo = self._chunk_hi = ts
+            else:
+                self._chunk_lo, self._chunk_hi = min(self._chunk_lo, ts), max(self._chunk_hi, ts)
+            self._chunk_bytes += len(data) + _MSG_OVERHEAD
+            self._messages += 1
+            if self._chunk_bytes > self._chunk_size:
+                self._flush_chunk()
+
+    def _flush_chunk(self) -> None:
+        self._mcap.flush()  # finishes the chunk in progress and flushes the stream
+        self._chunk_bytes = 0
+        self._last_flush = time.monotonic()
 
     def _maybe_flush(self) -> None:
-        now = time.monotonic()
-        if now - self._last_flush >= self._flush_interval_s:
-            self._mcap.flush()  # finishes the chunk in progress and flushes the stream
-            self._last_flush = now
+        if self._closed:
+            return
+        if time.monotonic() - self._last_flush >= self._flush_interval_s:
+            with self._io():
+                self._flush_chunk()
 
     def _ensure_static(self, ts: int) -> None:
         """Writes the rig's Foxglove calibration and /tf_static, once, at the first timestamp."""
@@ -571,7 +694,7 @@ class SequenceWriter:
         if name == s.META_HMD:
             raise InputError(f"metadata name {name!r} is reserved", path=self.path)
         encoded = self._encode_meta(name, record)
-        with _signals.busy():
+        with _signals.busy(), self._io():
             self._check_open()
             self._mcap.add_metadata(name, encoded)
             self._fh.flush()
@@ -579,13 +702,24 @@ class SequenceWriter:
     # ---------------------------------------------------------------------------------------
     # Copying from another recording
 
-    def copy_messages(self, reader: Any, topics: Iterable[str] | None = None) -> int:
-        """Copies messages of another recording byte for byte (no decoding), with their schemas.
+    def copy_messages(
+        self,
+        reader: Any,
+        topics: Iterable[str] | None = None,
+        *,
+        interleave: Iterable[tuple[int, Callable[[SequenceWriter], None]]] = (),
+    ) -> int:
+        """Copies messages of another recording byte for byte (no decoding), with their schemas,
+        in log-time order.
 
         Args:
             reader: a `SequenceReader` (or anything with an ``mcap`` attribute, a `McapFile`).
             topics: topics to copy; None: all. When this writer has a rig, its own calibration
                 topics (``/cam*/calibration``, ``/tf_static``) are not copied.
+            interleave: ``(timestamp_ns, write)`` pairs sorted by time: each ``write(self)`` is
+                called once the copy has reached its time (before the first copied message
+                after it; the rest after the copy), so new streams (the labels) are interleaved
+                with the copied ones and a truncated file keeps all of them up to the cut.
 
         Returns:
             Number of messages copied. Copied ``/cam0/image`` messages count as frames, so
@@ -606,15 +740,18 @@ class SequenceWriter:
                 cmap[cid] = self._channel(
                     ch.topic, name, enc, data, ch.message_encoding, ch.metadata
                 )
-        if not cmap:
-            return 0
-        if not self._static_written:
+        pending = iter(interleave)
+        nxt = next(pending, None)
+        if cmap and not self._static_written:
             stats = getattr(src, "statistics", None)
             with _signals.busy():
                 self._ensure_static(int(stats.message_start_time) if stats else 0)
         cam0 = {cid for cid, ch in src.channels.items() if ch.topic == s.TOPIC_CAM0_IMAGE}
         n = 0
-        for msg in src.iter_file_order(set(cmap)):
+        for msg in src.iter_time_order(set(cmap)) if cmap else ():
+            while nxt is not None and nxt[0] < msg.log_time:
+                nxt[1](self)
+                nxt = next(pending, None)
             with _signals.busy():
                 self._check_open()
                 self._add(
@@ -625,6 +762,9 @@ class SequenceWriter:
                     self._last_frame_ns = max(self._last_frame_ns, msg.log_time)
                 self._maybe_flush()
             n += 1
+        while nxt is not None:
+            nxt[1](self)
+            nxt = next(pending, None)
         return n
 
     def copy_metadata(self, reader: Any, names: Iterable[str] | None = None) -> list[str]:
@@ -638,9 +778,10 @@ class SequenceWriter:
         for rec in src.metadata_records():
             if rec.name in skip or (wanted is not None and rec.name not in wanted):
                 continue
-            with _signals.busy():
+            with _signals.busy(), self._io():
                 self._check_open()
                 self._mcap.add_metadata(rec.name, dict(rec.metadata))
             done.append(rec.name)
-        self._fh.flush()
+        with self._io():
+            self._fh.flush()
         return done

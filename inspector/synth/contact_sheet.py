@@ -8,8 +8,6 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from inspector.errors import InputError
-
 from .controller import VERSIONS
 from .patterns import PATTERNS
 from .sequence import SequenceSimulator, SynthConfig
@@ -64,15 +62,14 @@ def save_contact_sheet(path: str | Path, **kwargs: object) -> Path:
     """Renders the contact sheet and writes it as PNG.
 
     Raises:
-        InputError: the file cannot be written.
+        InputError: the path cannot be written (checked before rendering).
+        OutputError: the file system failed (disk full...); nothing is replaced.
     """
+    from inspector.outputs import check_output, write_bytes
+
     path = Path(path)
-    if not path.parent.is_dir():
-        raise InputError("output folder does not exist", path=path.parent)
+    check_output(path)
     sheet = contact_sheet(**kwargs)  # type: ignore[arg-type]
     ok, buf = cv2.imencode(".png", sheet)
-    try:
-        path.write_bytes(buf.tobytes())
-    except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror}", path=path) from None
+    write_bytes(path, buf.tobytes())
     return path

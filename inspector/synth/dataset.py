@@ -1,33 +1,44 @@
 """``inspector synth-dataset``: many sequences (users x patterns x controller versions), resumable.
 
 Each file is written under a temporary name in the output folder, flushed to disk (fsync) and
-renamed to its final name (``u03_figure_eight_v2.mcap``) only when complete, so a final name
-always holds a complete file. A rerun skips complete files, discards stale temporaries and
-continues; ``manifest.json`` lists the files and their summaries at the end. Workers are
-separate processes (spawn context) that share nothing but the job description.
+renamed to its final name (``u03_figure_eight_v2.mcap``) only when complete (`SequenceWriter`,
+`inspector.outputs`), so a final name always holds a complete file. A rerun skips complete files,
+discards stale temporaries and continues; ``manifest.json`` lists the files and their summaries at
+the end. A run holds an exclusive lock on the folder (``.synth-dataset.lock``, `fcntl.flock`,
+released by the kernel when the process dies), so a second run on the same folder refuses with a
+clear message instead of removing the first one's temporaries. Workers are separate processes
+(spawn context) that share nothing but the job description, and end within a fraction of a
+second when the parent process dies (a watchdog thread in each worker).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import logging
 import multiprocessing
 import os
+import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from inspector.errors import InputError
+from inspector.outputs import temporaries_of, write_text
 
 from .sequence import SequenceSimulator, SynthConfig
 from .users import NUM_USERS
 
 log = logging.getLogger(__name__)
 
-TMP_MARK = ".partial-"
+TMP_MARK = ".partial-"  # temporaries of earlier versions, removed by a rerun
 MANIFEST = "manifest.json"
+LOCK = ".synth-dataset.lock"
+#: How often a worker checks that its parent still runs, seconds.
+PARENT_POLL_S = 0.2
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
@@ -117,25 +128,12 @@ def is_complete(path: Path) -> bool:
         return False
 
 
-def _fsync_dir(folder: Path) -> None:
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def run_job(out_dir: str, job: Job) -> dict[str, Any]:
     """Writes one file (in a worker): temporary name, fsync, rename. Returns its summary."""
     folder = Path(out_dir)
     final = folder / job.name
-    tmp = folder / f".{job.name}{TMP_MARK}{os.getpid()}"
     t0 = time.monotonic()
-    summary = SequenceSimulator(job.config).write(tmp)
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, final)
-    _fsync_dir(folder)
+    summary = SequenceSimulator(job.config).write(final, keep_partial=False)
     return {
         "file": job.name,
         "sequence_id": summary.sequence_id,
@@ -153,6 +151,50 @@ def run_job(out_dir: str, job: Job) -> dict[str, Any]:
 
 def _run_job_star(args: tuple[str, Job]) -> dict[str, Any]:
     return run_job(*args)
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while True:
+        time.sleep(PARENT_POLL_S)
+        if os.getppid() != parent_pid:
+            # The run was killed: stop now (the next run removes our temporary).
+            os._exit(1)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """In each worker: end when the parent dies, instead of finishing the file it writes."""
+    threading.Thread(
+        target=_watch_parent, args=(parent_pid,), name="parent-watchdog", daemon=True
+    ).start()
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Holds the exclusive lock of a dataset folder for a run.
+
+    Raises:
+        InputError: another run (of this or another process) holds it.
+    """
+    path = folder / LOCK
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise InputError(f"cannot create the lock file: {exc.strerror}", path=path) from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            other = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            raise InputError(
+                f"another synth-dataset run (pid {other}) is writing into this folder; wait "
+                "for it to finish or choose another folder",
+                path=folder,
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 @dataclass(frozen=True)
@@ -188,9 +230,25 @@ def run_dataset(
         raise InputError(f"cannot create the output folder: {exc.strerror}", path=folder) from None
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError("output folder is not writable", path=folder)
+    with folder_lock(folder):
+        return _run_locked(folder, jobs, workers=workers, on_done=on_done)
+
+
+def _run_locked(
+    folder: Path,
+    jobs: Sequence[Job],
+    *,
+    workers: int,
+    on_done: Callable[[dict[str, Any]], None] | None,
+) -> DatasetReport:
+    # The lock is ours: every temporary of the dataset's files is a dead run's.
     removed = 0
-    for stale in folder.glob(f".*{TMP_MARK}*"):
-        stale.unlink(missing_ok=True)
+    stale = list(folder.glob(f".*{TMP_MARK}*"))
+    for name in (j.name for j in jobs):
+        stale += temporaries_of(folder / name)
+    stale += temporaries_of(folder / MANIFEST)
+    for path in stale:
+        path.unlink(missing_ok=True)
         removed += 1
     old_manifest: dict[str, dict[str, Any]] = {}
     try:
@@ -232,7 +290,12 @@ def run_dataset(
                 on_done(res)
     else:
         ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(processes=workers, maxtasksperchild=8) as pool:
+        with ctx.Pool(
+            processes=workers,
+            maxtasksperchild=8,
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
+        ) as pool:
             for res in pool.imap_unordered(_run_job_star, [(str(folder), j) for j in todo]):
                 done[res["file"]] = res
                 if on_done:
@@ -246,7 +309,5 @@ def run_dataset(
         "seed": jobs[0].config.seed if jobs else None,
         "complete": all(j.name in done for j in jobs),
     }
-    tmp = folder / f".{MANIFEST}{TMP_MARK}{os.getpid()}"
-    tmp.write_text(json.dumps(body, indent=1, sort_keys=True))
-    os.replace(tmp, manifest)
+    write_text(manifest, json.dumps(body, indent=1, sort_keys=True))
     return DatasetReport(folder, len(jobs), len(todo), skipped, removed, manifest)

@@ -340,8 +340,8 @@ class SequenceSimulator:
             "truth": truth,
         }
 
-    def _calibration_messages(self) -> Iterator[tuple[int, int, Callable[[Any], None]]]:
-        """(log time, order, write(writer)) of the calibration captures."""
+    def _calibration_streams(self) -> list[Iterator[tuple[int, int, Callable[[Any], None]]]]:
+        """The calibration captures, one iterator per stream, each sorted by (log time, order)."""
         he0 = self.handeye_start_ns
         dur = int(self.handeye.duration_s * 1e9)
         ticks, T, _ = self._vicon_stream(
@@ -353,15 +353,17 @@ class SequenceSimulator:
             self._calib_noise["headset"],
             None,
         )
-        for k in range(len(ticks)):
-            yield int(ticks[k]), 1, _pose("/calib/handeye/vicon/headset", int(ticks[k]), T[k])
-        for v, s in enumerate(self.handeye.image_s):
-            ts = he0 + int(round(s * 1e9))
-            yield ts, 0, _image(self, v, ts)
+        handeye_poses = (
+            (int(ticks[k]), 1, _pose("/calib/handeye/vicon/headset", int(ticks[k]), T[k]))
+            for k in range(len(ticks))
+        )
+        image_ns = [he0 + int(round(s * 1e9)) for s in self.handeye.image_s]
+        order = sorted(range(len(image_ns)), key=image_ns.__getitem__)
+        handeye_images = ((image_ns[v], 0, _image(self, v, image_ns[v])) for v in order)
         tp0 = self.tip_start_ns
         tdur = int(self.tip_capture.duration_s * 1e9)
         tip_fn = self.tip_capture.T_vicon_tip
-        ticks, Tc, _ = self._vicon_stream(
+        ticks_c, Tc, _ = self._vicon_stream(
             "controller",
             tp0,
             tp0 + tdur,
@@ -373,22 +375,25 @@ class SequenceSimulator:
         _, Tt, _ = self._vicon_stream(
             "controller", tp0, tp0 + tdur, tip_fn, tp0, self._calib_noise["tip"], None
         )
-        for k in range(len(ticks)):
-            yield int(ticks[k]), 2, _pose("/calib/tip/vicon/controller", int(ticks[k]), Tc[k])
-            yield int(ticks[k]), 3, _pose("/calib/tip/vicon/tip", int(ticks[k]), Tt[k])
 
-    def _sequence_messages(self) -> Iterator[tuple[int, int, Callable[[Any], None]]]:
-        """(log time, order, write(writer)) of the Vicon and IMU streams of the sequence."""
+        def tip_poses() -> Iterator[tuple[int, int, Callable[[Any], None]]]:
+            for k in range(len(ticks_c)):
+                tk = int(ticks_c[k])
+                yield tk, 2, _pose("/calib/tip/vicon/controller", tk, Tc[k])
+                yield tk, 3, _pose("/calib/tip/vicon/tip", tk, Tt[k])
+
+        return [handeye_poses, handeye_images, tip_poses()]
+
+    def _sequence_streams(self) -> list[Iterator[tuple[int, int, Callable[[Any], None]]]]:
+        """The Vicon and IMU streams of the sequence, one iterator per stream, each sorted by
+        (log time, order): `write` merges them so the file holds them in log-time order."""
         if not self.config.frames:
-            return
+            return []
         a = int(self.frame_ns[0]) - 200_000_000
         b = int(self.frame_ns[-1]) + 200_000_000
-        for order, (subject, fn, topic) in enumerate(
-            (
-                ("headset", self._head_T, "/vicon/headset"),
-                ("controller", self._cb_T, "/vicon/controller"),
-            )
-        ):
+        streams = []
+
+        def vicon(order: int, subject: str, fn: Any, topic: str) -> Iterator[Any]:
             ticks, T, tracked = self._vicon_stream(
                 subject, a, b, fn, self.t0_ns, self._noise[subject], self.events
             )
@@ -406,19 +411,19 @@ class SequenceSimulator:
                     prev = tracked[k]
                 if tracked[k]:
                     yield tk, 12 + order, _pose(topic, tk, T[k])
+
+        for order, (subject, fn, topic) in enumerate(
+            (
+                ("headset", self._head_T, "/vicon/headset"),
+                ("controller", self._cb_T, "/vicon/controller"),
+            )
+        ):
+            streams.append(vicon(order, subject, fn, topic))
         period = int(round(1e9 / IMU_RATE_HZ))
         t_imu = np.arange(a, b, period, dtype=np.int64)
         t_s = (t_imu - self.t0_ns) / 1e9
-        for order, (subject, fn, topic) in enumerate(
-            (
-                (
-                    "headset",
-                    lambda t: self.motion.evaluate(t).T_vicon_head @ self.T_head_cam0,
-                    "/imu/headset",
-                ),
-                ("controller", lambda t: self.motion.evaluate(t).T_vicon_tip, "/imu/controller"),
-            )
-        ):
+
+        def imu(order: int, subject: str, fn: Any, topic: str) -> Iterator[Any]:
             gyro, accel, _, _ = self._imu[subject].sample(t_s, fn)
             for k in range(len(t_imu)):
                 yield (
@@ -434,19 +439,41 @@ class SequenceSimulator:
                     ),
                 )
 
+        for order, (subject, fn, topic) in enumerate(
+            (
+                (
+                    "headset",
+                    lambda t: self.motion.evaluate(t).T_vicon_head @ self.T_head_cam0,
+                    "/imu/headset",
+                ),
+                ("controller", lambda t: self.motion.evaluate(t).T_vicon_tip, "/imu/controller"),
+            )
+        ):
+            streams.append(imu(order, subject, fn, topic))
+        return streams
+
     # ------------------------------------------------------------------------------------------
 
     def write(
-        self, path: str | Path, *, progress: Callable[[int], None] | None = None
+        self,
+        path: str | Path,
+        *,
+        progress: Callable[[int], None] | None = None,
+        keep_partial: bool = True,
+        clean_stale: bool = False,
     ) -> SynthSummary:
         """Writes the capture to ``path`` (a raw file, or a calibration file).
 
         Args:
-            path: output ``.mcap``; its folder must exist.
+            path: output ``.mcap``; its folder must exist. Written under a temporary name
+                beside it and renamed when complete (`SequenceWriter`).
             progress: called with the number of frames done after each frame.
+            keep_partial, clean_stale: as `SequenceWriter`'s (the CLI: False, True: an
+                interrupted run leaves ``path`` as it was).
 
         Raises:
-            InputError: the path cannot be written.
+            InputError: the path cannot be written (a folder, read-only, no folder).
+            OutputError: the file system failed (disk full...).
         """
         from inspector.recording import SequenceWriter
 
@@ -468,15 +495,19 @@ class SequenceSimulator:
                 sequence_id=self.sequence_id,
                 flush_interval_s=math.inf,
                 created_utc=created,
+                keep_partial=keep_partial,
+                clean_stale=clean_stale,
             )
         except OSError as exc:
             raise InputError(f"cannot write: {exc.strerror or exc}", path=path) from None
         states = {k: 0 for k in STATE_RANK}
         visible = 0
         with writer:
-            streams = [self._calibration_messages()]
+            # Every stream is its own sorted iterator: merged, the file holds them in log-time
+            # order, so a file cut anywhere keeps each stream up to about a second before the cut.
+            streams = self._calibration_streams()
             if not c.calibration_only:
-                streams.append(self._sequence_messages())
+                streams += self._sequence_streams()
             pending = heapq.merge(*streams, key=lambda m: (m[0], m[1]))
             nxt = next(pending, None)
             frames = 0 if c.calibration_only else c.frames

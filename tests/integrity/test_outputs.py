@@ -83,14 +83,14 @@ def test_refuses_an_input_by_name_and_by_hard_link(tmp_path: Path) -> None:
     src.write_bytes(b"input data")
     link = tmp_path / "link.mcap"
     os.link(src, link)
-    with pytest.raises(InputError, match="the output is the input .*in.mcap; it would be") as e:
+    with pytest.raises(InputError, match="would overwrite the input .*in.mcap: choose") as e:
         check_output(src, inputs=[src])
     assert "hard link" not in str(e.value)
     with pytest.raises(InputError, match="a hard link or another path to it"):
         check_output(link, inputs=[src])
-    with pytest.raises(InputError, match="the output is the input"):
+    with pytest.raises(InputError, match="would overwrite the input"):
         check_output(tmp_path / "." / "in.mcap", inputs=[src])
-    with pytest.raises(InputError, match="the output is the input"):
+    with pytest.raises(InputError, match="would overwrite the input"):
         write_bytes(link, b"x", inputs=[src])
     folder = tmp_path / "capture"
     folder.mkdir()
@@ -111,7 +111,7 @@ def test_refuses_unusable_targets(tmp_path: Path) -> None:
     check_output(tmp_path / "made" / "deep" / "x.json", parents=True)
     assert (tmp_path / "made" / "deep").is_dir()
     (tmp_path / "file").write_text("")
-    with pytest.raises(InputError, match="folder is not a folder"):
+    with pytest.raises(InputError, match="output folder does not exist \\(that path is a file\\)"):
         check_output(tmp_path / "file" / "x.json")
     ro = tmp_path / "ro.json"
     ro.write_text("keep")

@@ -106,9 +106,14 @@ def check_frames(rd: SequenceReader, n: int) -> None:
 
 
 def test_sigkill_then_recover(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = tmp_path / "killed.mcap"
-    code, written = run_child(path, "with", signal.SIGKILL, after_frames=30)
+    target = tmp_path / "killed.mcap"
+    code, written = run_child(target, "with", signal.SIGKILL, after_frames=30)
     assert code == -signal.SIGKILL
+    # The writer writes beside its target and renames on close: a SIGKILL leaves the temporary.
+    assert not target.exists()
+    (path,) = tmp_path.glob(".killed.mcap.*.tmp")
+    with pytest.raises(InputError, match=r"no such file; .*\.killed\.mcap\.\d+\.[0-9a-f]+\.tmp"):
+        SequenceReader(target)  # says where the killed writer's data is
     with pytest.raises(TruncatedRecordingError):
         SequenceReader(path)
     fixed = tmp_path / "fixed.mcap"
