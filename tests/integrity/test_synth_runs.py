@@ -1,4 +1,4 @@
-"""synth / synth-dataset (12.8): --handeye-views honoured, a folder lock, workers die with the run."""
+"""synth, synth-dataset (12.8): --handeye-views honoured, a folder lock, workers end with a run."""
 
 from __future__ import annotations
 
