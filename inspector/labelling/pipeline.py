@@ -243,9 +243,9 @@ def _label_writes(
         def write(w: SequenceWriter) -> None:
             rec = labels.record(i)
             ts = int(labels.timestamp_ns[i])
-            w.write_json(s.TOPIC_LABELS, ts, rec)
+            w.write_json(s.TOPIC_LABELS, ts, rec.to_json())
             T0 = labels.T_cam0_tip[i]
-            kept = rec["kept"]
+            kept = rec.kept
             for k, (cam, topic, T) in enumerate(
                 (
                     (rig.cam0, s.TOPIC_CAM0_ANNOTATIONS, T0),
@@ -255,7 +255,7 @@ def _label_writes(
                 w.write_image_annotations(
                     topic,
                     ts,
-                    **frame_annotations(cam, T, rec["cams"][k], kept=kept, reasons=rec["reasons"]),
+                    **frame_annotations(cam, T, rec.cams[k], kept=kept, reasons=rec.reasons),
                 )
             w.write_transforms(
                 s.TOPIC_TF, ts, [("vicon", "cam0", labels.T_vicon_cam0[i]), ("cam0", "tip", T0)]
