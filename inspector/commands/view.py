@@ -105,6 +105,7 @@ def _open_source(stack: ExitStack, recording: Path, preds: list[Path]):  # noqa:
             raise InputError("no such file", path=p)
     seq = stack.enter_context(SequenceReader(recording))
     pred_readers = [stack.enter_context(SequenceReader(p)) for p in preds]
+    _check_values(seq, pred_readers)
     matchers = []
     if pred_readers:
         from inspector.views.anchors import AnchorMatcher
@@ -113,6 +114,21 @@ def _open_source(stack: ExitStack, recording: Path, preds: list[Path]):  # noqa:
             meta = r.metadata.get("prediction") or {}
             matchers.append(AnchorMatcher.from_prediction_metadata(meta, seq.rig.cam0.width))
     return SequenceSource(seq, pred_readers, anchor_matchers=matchers)
+
+
+def _check_values(seq, preds) -> None:  # noqa: ANN001
+    """Reads every label and prediction message once, so a NaN, an infinity or malformed JSON
+    is refused when the file is opened, not when a viewer reaches that frame (about 0.1 ms a
+    message: the reader's JSON checks, without building the records)."""
+    from inspector.recording import schema as s
+
+    if seq.has_topic(s.TOPIC_LABELS):
+        for _ in seq.json_messages(s.TOPIC_LABELS):
+            pass
+    for p in preds:
+        if p.has_topic(s.TOPIC_PRED_FRAME):
+            for _ in p.json_messages(s.TOPIC_PRED_FRAME):
+                pass
 
 
 def _open_audit(stack: ExitStack, path: Path, source):  # noqa: ANN001, ANN202

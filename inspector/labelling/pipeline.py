@@ -185,6 +185,9 @@ def label_capture(
                 field="kind",
             )
         rig = reader.rig
+        # The images are copied byte for byte: a damaged or wrong-size one is refused here,
+        # not carried into the labelled file (headers and PNG CRCs; no decoding).
+        reader.verify_images()
         vicon = read_vicon(reader)
         frame_ns = reader.timestamps_ns
         if frame_ns.size == 0:

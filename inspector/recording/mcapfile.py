@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 import logging
 import struct
+import zlib
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -40,6 +41,8 @@ _REC_HEAD = struct.Struct("<BQ")  # opcode, record length
 _MSG_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
 _CHUNK_HEAD = struct.Struct("<QQQI")  # start, end, uncompressed_size, uncompressed_crc
 _MSG_INDEX_HEAD = struct.Struct("<HI")  # channel_id, records byte length
+_OP_FOOTER = 0x02
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary_start, summary_offset_start, crc
 
 
 @dataclass(frozen=True)
@@ -94,8 +97,9 @@ class McapFile:
         TruncatedRecordingError: the file ends without footer (its writer was killed).
     """
 
-    def __init__(self, path: str | Path, *, cache_chunks: int = 4) -> None:
+    def __init__(self, path: str | Path, *, cache_chunks: int = 4, verify_crc: bool = True) -> None:
         self.path = Path(path)
+        self.verify_crc = bool(verify_crc)
         if not self.path.exists():
             from inspector.outputs import temporaries_of
 
@@ -143,6 +147,8 @@ class McapFile:
                 path=self.path,
             )
         fh.seek(0)
+        if self.verify_crc:
+            self._check_summary_crc(size)
         reader = SeekingReader(fh)
         try:
             self.header = reader.get_header()
@@ -176,6 +182,30 @@ class McapFile:
         self.topic_channels: dict[str, list[int]] = {}
         for cid, ch in sorted(self.channels.items()):
             self.topic_channels.setdefault(ch.topic, []).append(cid)
+
+    def _check_summary_crc(self, size: int) -> None:
+        """The footer's CRC of the summary section (schemas, channels, chunk indexes)."""
+        fh = self._fh
+        footer_at = size - MAGIC_SIZE - _FOOTER.size
+        if footer_at < MAGIC_SIZE:
+            return
+        fh.seek(footer_at)
+        opcode, length, summary_start, _offsets_start, crc = _FOOTER.unpack(fh.read(_FOOTER.size))
+        fh.seek(0)
+        if opcode != _OP_FOOTER or length != 20 or not crc or not summary_start:
+            return  # no footer record of ours to check (SeekingReader says what is wrong)
+        if not MAGIC_SIZE <= summary_start <= footer_at:
+            return
+        fh.seek(summary_start)
+        data = fh.read(footer_at + _FOOTER.size - 4 - summary_start)
+        fh.seek(0)
+        if zlib.crc32(data) != crc:
+            raise RecordingError(
+                "the summary section (schemas, channels, chunk index) is corrupt: its CRC does "
+                "not match (the file was damaged after it was written); rebuild the index with "
+                f"`inspector recover {self.path} -o FIXED.mcap`",
+                path=self.path,
+            )
 
     def close(self) -> None:
         self._cache.clear()
@@ -294,7 +324,12 @@ class McapFile:
     # ---------------------------------------------------------------------------------------
     # Chunks and messages
 
-    def _read_chunk(self, ci: int) -> bytes:
+    def _chunk_topics(self, ci: int) -> str:
+        cids = self.chunk_indexes[ci].message_index_offsets
+        names = sorted({self.channels[c].topic for c in cids if c in self.channels})
+        return ", ".join(names) if names else "unknown topics"
+
+    def _read_chunk(self, ci: int, topic: str | None = None) -> bytes:
         idx = self.chunk_indexes[ci]
         self._fh.seek(idx.chunk_start_offset)
         rec = self._fh.read(idx.chunk_length)
@@ -303,7 +338,7 @@ class McapFile:
                 f"chunk {ci} extends past the end of the file", path=self.path
             )
         pos = _REC_HEAD.size
-        _start, _end, usize, _crc = _CHUNK_HEAD.unpack_from(rec, pos)
+        _start, _end, usize, crc = _CHUNK_HEAD.unpack_from(rec, pos)
         pos += _CHUNK_HEAD.size
         (clen,) = struct.unpack_from("<I", rec, pos)
         pos += 4
@@ -315,34 +350,52 @@ class McapFile:
             data = _decompress(compression, rec[pos : pos + rlen], usize)
         except Exception as exc:  # zstd/lz4 raise their own types
             raise RecordingError(
-                f"chunk {ci} cannot be decompressed: {exc}", path=self.path
+                f"chunk {ci} (holding {self._chunk_topics(ci)}) cannot be decompressed: {exc}",
+                path=self.path,
+                topic=topic,
             ) from None
         if len(data) != usize:
             raise RecordingError(
-                f"chunk {ci} decompressed to {len(data)} bytes, expected {usize}", path=self.path
+                f"chunk {ci} decompressed to {len(data)} bytes, expected {usize}",
+                path=self.path,
+                topic=topic,
+            )
+        if self.verify_crc and crc and zlib.crc32(data) != crc:
+            raise RecordingError(
+                f"chunk {ci} at byte {idx.chunk_start_offset} (holding {self._chunk_topics(ci)}) "
+                "is corrupt: its CRC does not match its data (the file was damaged after it was "
+                "written); its messages cannot be trusted",
+                path=self.path,
+                topic=topic,
             )
         return data
 
-    def chunk_data(self, ci: int) -> bytes:
-        """The decompressed records of chunk ``ci`` (LRU-cached)."""
+    def chunk_data(self, ci: int, *, topic: str | None = None) -> bytes:
+        """The decompressed records of chunk ``ci`` (LRU-cached), its CRC checked.
+
+        Raises:
+            RecordingError: the chunk is truncated, cannot be decompressed or fails its CRC
+                (naming ``topic``, the topic being read, when given).
+        """
         data = self._cache.get(ci)
         if data is not None:
             self._cache.move_to_end(ci)
             return data
-        data = self._read_chunk(ci)
+        data = self._read_chunk(ci, topic)
         self._cache[ci] = data
         while len(self._cache) > self._cache_chunks:
             self._cache.popitem(last=False)
         return data
 
-    def message_at(self, ci: int, offset: int) -> RawMessage:
-        """The message record at ``offset`` of chunk ``ci``."""
-        data = self.chunk_data(ci)
+    def message_at(self, ci: int, offset: int, *, topic: str | None = None) -> RawMessage:
+        """The message record at ``offset`` of chunk ``ci`` (``topic``: named in errors)."""
+        data = self.chunk_data(ci, topic=topic)
         opcode, length = _REC_HEAD.unpack_from(data, offset)
         if opcode != _OP_MESSAGE:
             raise RecordingError(
                 f"message index of chunk {ci} points at opcode {opcode:#x}, not a message",
                 path=self.path,
+                topic=topic,
             )
         cid, seq, log_time, pub = _MSG_HEAD.unpack_from(data, offset + _REC_HEAD.size)
         body = offset + _REC_HEAD.size + _MSG_HEAD.size
@@ -356,7 +409,7 @@ class McapFile:
         loc = self.locations(topic)
         stop = len(loc) if stop is None else min(stop, len(loc))
         for k in range(start, stop):
-            yield self.message_at(int(loc.chunk[k]), int(loc.offset[k]))
+            yield self.message_at(int(loc.chunk[k]), int(loc.offset[k]), topic=topic)
 
     def iter_file_order(self, channel_ids: set[int] | None = None) -> Iterator[RawMessage]:
         """Every message (of ``channel_ids``) in file order, one chunk in memory at a time."""
@@ -365,7 +418,7 @@ class McapFile:
             if channel_ids is not None and idx.message_index_offsets:
                 if not any(c in idx.message_index_offsets for c in channel_ids):
                     continue
-            data = self._read_chunk(ci)
+            data = self._read_chunk(ci)  # not cached: a pass over the file
             view = memoryview(data)
             pos = 0
             n = len(data)
@@ -395,10 +448,11 @@ class McapFile:
         times = np.concatenate([loc.times_ns for loc in locs])
         chunks = np.concatenate([loc.chunk for loc in locs])
         offsets = np.concatenate([loc.offset for loc in locs])
+        which = np.concatenate([np.full(len(loc), i) for i, loc in enumerate(locs)])
         order = np.lexsort((offsets, chunks, times))
         multi = any(len(self.topic_channels[t]) > 1 for t in topics)
         for k in order:
-            msg = self.message_at(int(chunks[k]), int(offsets[k]))
+            msg = self.message_at(int(chunks[k]), int(offsets[k]), topic=topics[int(which[k])])
             if multi and msg.channel_id not in cids:
                 continue
             yield msg

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import logging
+import math
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +32,7 @@ from inspector.geometry.transforms import T_from_q_xyzw_t
 
 from . import messages as m
 from . import schema as s
+from .imagecheck import check_encoded_image
 from .mcapfile import McapFile, MessageLocations, RawMessage
 from .metadata import decode_record
 from .records import FrameLabel, PredictionFrame
@@ -37,6 +40,31 @@ from .records import FrameLabel, PredictionFrame
 __all__ = ["Frame", "FrameNotFoundError", "SequenceReader", "TopicInfo"]
 
 log = logging.getLogger(__name__)
+
+
+# Python's json reads the non-standard tokens NaN / Infinity and numbers beyond float range (as
+# inf): a byte scan (fast, in C) finds the messages that may hold one; those are walked.
+_MAYBE_NONFINITE = re.compile(rb"NaN|Infinity|[eE][+]?0*[0-9]{3,}")
+
+
+def _nonfinite_field(obj: Any, where: str = "") -> tuple[str, str] | None:
+    """(dotted path, value) of the first NaN or infinity in a parsed JSON value, or None."""
+    if isinstance(obj, float):
+        if math.isfinite(obj):
+            return None
+        text = "NaN" if math.isnan(obj) else ("Infinity" if obj > 0 else "-Infinity")
+        return where or "(the message)", text
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            hit = _nonfinite_field(value, f"{where}.{key}" if where else str(key))
+            if hit is not None:
+                return hit
+    elif isinstance(obj, list):
+        for i, value in enumerate(obj):
+            hit = _nonfinite_field(value, f"{where}[{i}]")
+            if hit is not None:
+                return hit
+    return None
 
 
 class FrameNotFoundError(InputError, LookupError):
@@ -84,6 +112,8 @@ class SequenceReader:
     Args:
         path: the ``.mcap`` file.
         cache_chunks: decompressed chunks kept in memory (LRU).
+        verify_crc: check each chunk's CRC when it is first read, and the summary's (a file
+            damaged after it was written raises instead of reading back wrong values).
 
     Raises:
         InputError: no such file.
@@ -93,9 +123,9 @@ class SequenceReader:
         TruncatedRecordingError: the file has no footer (its writer was killed).
     """
 
-    def __init__(self, path: str | Path, *, cache_chunks: int = 4) -> None:
+    def __init__(self, path: str | Path, *, cache_chunks: int = 4, verify_crc: bool = True) -> None:
         self.path = Path(path)
-        self.mcap = McapFile(self.path, cache_chunks=cache_chunks)
+        self.mcap = McapFile(self.path, cache_chunks=cache_chunks, verify_crc=verify_crc)
         try:
             self._init()
         except BaseException:
@@ -394,9 +424,13 @@ class SequenceReader:
         loc1 = self._frames1
         assert loc1 is not None
         size = self._expected_size()
-        raw0 = self.mcap.message_at(int(loc0.chunk[idx]), int(loc0.offset[idx]))
+        raw0 = self.mcap.message_at(
+            int(loc0.chunk[idx]), int(loc0.offset[idx]), topic=s.TOPIC_CAM0_IMAGE
+        )
         im0 = self._decode(raw0, s.TOPIC_CAM0_IMAGE, idx, size)
-        raw1 = self.mcap.message_at(int(loc1.chunk[idx]), int(loc1.offset[idx]))
+        raw1 = self.mcap.message_at(
+            int(loc1.chunk[idx]), int(loc1.offset[idx]), topic=s.TOPIC_CAM1_IMAGE
+        )
         im1 = self._decode(raw1, s.TOPIC_CAM1_IMAGE, idx, size or im0.shape)
         return Frame(idx, int(loc0.times_ns[idx]), im0, im1)
 
@@ -444,7 +478,8 @@ class SequenceReader:
 
         Raises:
             RecordingError: the images are stored raw (no encoded form: use ``iter_frames``),
-                the two cameras' images are not paired, or a message is not a CompressedImage.
+                the two cameras' images are not paired, a message is not a CompressedImage,
+                or an image is damaged or not of the rig's size (`verify_images`' checks).
         """
         if self.image_storage() == "raw":
             raise RecordingError(
@@ -455,6 +490,7 @@ class SequenceReader:
         idx = range(*slice(start, stop, step).indices(self.num_frames))
         if len(idx) == 0:
             return
+        size = self._expected_size()
         ts_all = self.timestamps_ns
         end = idx.stop if idx.step > 0 else None
         its = [self.mcap.messages(t, start=idx.start, stop=end) for t in s.IMAGE_TOPICS]
@@ -473,8 +509,48 @@ class SequenceReader:
                         topic=topic,
                         frame=i,
                     )
-                data.append(bytes(self._parse(CompressedImage, raw, topic, frame=i).data))
+                data.append(self._stored_image(raw, topic, i, size))
             yield i, ts, data[0], data[1]
+
+    def _stored_image(
+        self, raw: RawMessage, topic: str, frame: int, size: tuple[int, int] | None
+    ) -> bytes:
+        """The PNG / JPEG bytes of a CompressedImage message, checked (`imagecheck`)."""
+        msg = self._parse(CompressedImage, raw, topic, frame=frame)
+        try:
+            w, h = check_encoded_image(msg.data, msg.format)
+        except ValueError as exc:
+            raise RecordingError(str(exc), path=self.path, topic=topic, frame=frame) from None
+        if size is not None and (h, w) != size:
+            raise RecordingError(
+                f"image is {w}x{h}: expected {size[1]}x{size[0]} (the rig's size)",
+                path=self.path,
+                topic=topic,
+                frame=frame,
+            )
+        return bytes(msg.data)
+
+    def verify_images(self) -> int:
+        """Checks every camera image as stored, without decoding: format, mono8, the rig's size,
+        and PNG chunk CRCs (`imagecheck`). Returns the number of images checked.
+
+        Raises:
+            RecordingError: a damaged, undecodable, non-mono8 or wrong-size image (naming the
+                topic and frame).
+        """
+        size = self._expected_size()
+        if self.num_frames == 0:
+            return 0
+        n = 0
+        for topic in s.IMAGE_TOPICS:
+            raw_storage = self.image_storage(topic) == "raw"
+            for k, raw in enumerate(self.mcap.messages(topic)):
+                if raw_storage:
+                    self._decode(raw, topic, k, size)  # a view of the bytes: no decoding
+                else:
+                    self._stored_image(raw, topic, k, size)
+                n += 1
+        return n
 
     # ---------------------------------------------------------------------------------------
     # Other streams
@@ -491,7 +567,7 @@ class SequenceReader:
         loc = self._require(topic, PoseInFrame.DESCRIPTOR.full_name)
         vals = np.empty((len(loc), 7), dtype=np.float64)
         for k in range(len(loc)):
-            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]))
+            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]), topic=topic)
             vals[k] = m.parse_pose_xyzw(self._parse(PoseInFrame, raw, topic, k=k))
         bad = ~np.all(np.isfinite(vals), axis=1) | (np.linalg.norm(vals[:, 3:], axis=1) < 1e-9)
         if np.any(bad):
@@ -517,15 +593,28 @@ class SequenceReader:
         lo = 0 if start_ns is None else int(np.searchsorted(loc.times_ns, int(start_ns), "left"))
         hi = len(loc) if end_ns is None else int(np.searchsorted(loc.times_ns, int(end_ns), "left"))
         for k in range(lo, hi):
-            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]))
+            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]), topic=topic)
+            data = bytes(raw.data)
             try:
-                obj = json.loads(bytes(raw.data))
+                obj = json.loads(data)
             except (ValueError, UnicodeDecodeError) as exc:
                 raise RecordingError(
                     f"message {k} (t={raw.log_time} ns) is not valid JSON: {exc}",
                     path=self.path,
                     topic=topic,
                 ) from None
+            if _MAYBE_NONFINITE.search(data):
+                bad = _nonfinite_field(obj)
+                if bad is not None:
+                    fi = obj.get("frame_index") if isinstance(obj, dict) else None
+                    raise RecordingError(
+                        f"message {k} (t={raw.log_time} ns) holds {bad[1]}, not a finite "
+                        "number (JSON has none: a missing value is null)",
+                        path=self.path,
+                        topic=topic,
+                        field=bad[0],
+                        frame=fi if isinstance(fi, int) and not isinstance(fi, bool) else None,
+                    )
             if not isinstance(obj, dict):
                 raise RecordingError(
                     f"message {k} (t={raw.log_time} ns) is a JSON {type(obj).__name__}, "
@@ -580,14 +669,14 @@ class SequenceReader:
         """(timestamp_ns, (H, W) uint8) of an image topic (Compressed- or RawImage), in order."""
         loc = self._require_image_topic(topic)
         for k in range(len(loc)):
-            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]))
+            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]), topic=topic)
             yield raw.log_time, self._decode(raw, topic, k, None)
 
     def transforms(self, topic: str) -> Iterator[tuple[int, list[tuple[str, str, np.ndarray]]]]:
         """(timestamp_ns, [(parent, child, T_parent_child (4, 4))]) of a FrameTransforms topic."""
         loc = self._require(topic, FrameTransforms.DESCRIPTOR.full_name)
         for k in range(len(loc)):
-            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]))
+            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]), topic=topic)
             msg = self._parse(FrameTransforms, raw, topic, k=k)
             try:
                 yield raw.log_time, m.parse_transforms(msg)
@@ -600,7 +689,7 @@ class SequenceReader:
         """(timestamp_ns, AnnotationSet) of a ``foxglove.ImageAnnotations`` topic."""
         loc = self._require(topic, ImageAnnotations.DESCRIPTOR.full_name)
         for k in range(len(loc)):
-            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]))
+            raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]), topic=topic)
             yield raw.log_time, m.parse_annotations(self._parse(ImageAnnotations, raw, topic, k=k))
 
     def camera_calibrations(self) -> dict[str, dict[str, Any]]:
@@ -610,6 +699,6 @@ class SequenceReader:
             if not self.has_topic(topic):
                 continue
             loc = self._require(topic, CameraCalibration.DESCRIPTOR.full_name)
-            raw = self.mcap.message_at(int(loc.chunk[-1]), int(loc.offset[-1]))
+            raw = self.mcap.message_at(int(loc.chunk[-1]), int(loc.offset[-1]), topic=topic)
             out[topic] = m.parse_calibration(self._parse(CameraCalibration, raw, topic))
         return out

@@ -9,11 +9,11 @@ import pytest
 
 @pytest.fixture(scope="session")
 def synth_raw(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A raw capture by the simulator: 60 frames (2 s) of 160x128, 12 hand-eye views."""
+    """A raw capture by the simulator: 60 frames (2 s), 192x144 (4:3 like the model's input)."""
     from inspector.synth import SequenceSimulator, SynthConfig
 
     path = tmp_path_factory.mktemp("integrity") / "raw.mcap"
-    cfg = SynthConfig(frames=60, size=(160, 128), handeye_views=12, seed=0)
+    cfg = SynthConfig(frames=60, size=(192, 144), handeye_views=12, seed=0)
     SequenceSimulator(cfg).write(path)
     return path
 

@@ -186,7 +186,12 @@ def test_nan_in_a_file_is_refused_by_the_reader(tmp_path) -> None:
     needle = b'"tip_z":0.4'
     assert data.count(needle) == 2
     path.write_bytes(data.replace(needle, b'"tip_z":NaN', 1))
+    # Patched in place, the chunk fails its CRC; past that check, the value itself is refused.
     with SequenceReader(path) as r:
+        with pytest.raises(RecordingError, match="CRC does not match") as info:
+            list(r.labels())
+    assert info.value.topic == "/labels"
+    with SequenceReader(path, verify_crc=False) as r:
         with pytest.raises(RecordingError, match="finite") as info:
             list(r.labels())
     assert info.value.frame == 5 and info.value.field == "cams[0].tip_z"
