@@ -12,10 +12,14 @@ measured in this run:
 (c) peak traced memory (tracemalloc, in a fresh subprocess) of a full streaming scan
     (`iter_frames`) of the 2,000-frame file divided by that of a 200-frame file (target <= 1.3);
 (d) for information, `copy_messages` of every stream (the labeller's first step) against a plain
-    file copy.
+    file copy;
+(e) the cost of the reader's chunk CRC checks: time of a pass over the frames with the checks
+    divided by the time without (``verify_crc=False``), interleaved and repeated, for the
+    decoding scan (`iter_frames`) and for the stored-bytes pass (`iter_encoded_frames`, what
+    `inspector view` does: the worst case, nothing to decode).
 
-Usage: ``.venv/bin/python bench/recording.py [--frames 2000] [--out DIR]``. Results are printed;
-append them to bench/RESULTS.md by hand (see that file).
+Usage: ``.venv/bin/python bench/recording.py [--frames 2000] [--out DIR] [--only crc]``. Results
+are printed; append them to bench/RESULTS.md by hand (see that file).
 """
 
 from __future__ import annotations
@@ -151,6 +155,42 @@ def copy_speed(src: Path, dst: Path) -> tuple[float, float]:
     return t_copy, t_plain
 
 
+def crc_cost(path: Path, frames: int, repeat: int) -> dict[str, tuple[float, float]]:
+    """Median seconds (with CRC, without) of two passes over the first ``frames`` frames."""
+
+    def decode(verify: bool) -> float:
+        t = time.perf_counter()
+        with SequenceReader(path, verify_crc=verify) as rd:
+            for _ in rd.iter_frames(0, frames):
+                pass
+        return time.perf_counter() - t
+
+    def stored(verify: bool) -> float:
+        t = time.perf_counter()
+        with SequenceReader(path, verify_crc=verify) as rd:
+            for _ in rd.iter_encoded_frames(0, frames):
+                pass
+        return time.perf_counter() - t
+
+    out = {}
+    for name, fn in (("iter_frames", decode), ("iter_encoded_frames", stored)):
+        fn(True)  # warm the page cache
+        on, off = [], []
+        for k in range(repeat):
+            for verify in (True, False) if k % 2 == 0 else (False, True):
+                (on if verify else off).append(fn(verify))
+        out[name] = (statistics.median(on), statistics.median(off))
+    return out
+
+
+def print_crc(cost: dict[str, tuple[float, float]], frames: int) -> None:
+    for name, (on, off) in cost.items():
+        print(
+            f"(e) chunk CRC checks, {name} of {frames} frames: {on:.3f} s with, {off:.3f} s "
+            f"without -> ratio {on / off:.3f} (cost {100 * (on / off - 1):+.1f} %)"
+        )
+
+
 def scan_child(path: str) -> None:
     """In a fresh process: peak traced memory and max RSS of a full streaming scan."""
     import resource
@@ -182,10 +222,21 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=2000)
     ap.add_argument("--out", type=Path, default=None, help="folder for the files (default: tmp)")
     ap.add_argument("--repeat", type=int, default=3, help="write-throughput runs (median kept)")
+    ap.add_argument("--only", choices=["crc"], default=None, help="run only (e)")
     ap.add_argument("--scan-child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.scan_child:
         scan_child(args.scan_child)
+        return
+    if args.only == "crc":
+        with tempfile.TemporaryDirectory() as tmp:
+            out = args.out or Path(tmp)
+            out.mkdir(parents=True, exist_ok=True)
+            path = out / "bench_crc.mcap"
+            write_sequence(path, make_pool(), args.frames)
+            cost = crc_cost(path, min(args.frames, 600), max(args.repeat, 5))
+        print(f"machine: {platform.node()} {platform.machine()}, {platform.python_version()}")
+        print_crc(cost, min(args.frames, 600))
         return
 
     frames = args.frames
@@ -206,6 +257,7 @@ def main() -> None:
         t0, t1 = random_access(big, frames)
         m_big, m_small = scan(big), scan(little)
         t_copy, t_plain = copy_speed(big, out / "bench_copy.mcap")
+        crc = crc_cost(big, min(frames, 600), max(args.repeat, 5))
 
     print(
         f"machine: {platform.node()} {platform.machine()}, {platform.python_version()}, "
@@ -234,6 +286,7 @@ def main() -> None:
         f"shutil.copyfile {size_mb / t_plain:.0f} MB/s -> ratio {t_plain / t_copy:.3f} "
         "(information: the labeller's copy step)"
     )
+    print_crc(crc, min(frames, 600))
 
 
 if __name__ == "__main__":

@@ -460,10 +460,7 @@ class AtomicOutput:
             self.commit()
             return False
         assert ev is not None
-        err = self.error_for(ev)
-        self.discard()
-        if isinstance(err, OutputError) and err.detail.startswith("disk full"):
-            err = _disk_full(self.requested)  # the free space once the temporary is gone
+        err = self.fail(ev)
         if err is not None:
             raise err from None
         return False
@@ -471,6 +468,15 @@ class AtomicOutput:
     def error_for(self, exc: BaseException) -> InspectorError | None:
         """The one-line error for ``exc`` raised while writing this output (see `output_error`)."""
         return output_error(exc, self.requested, written=[self.tmp, self.target])
+
+    def fail(self, exc: BaseException) -> InspectorError | None:
+        """`discard` after ``exc``; returns its one-line error (None: not a file-system error,
+        re-raise ``exc``). A full disk's free space is measured once the temporary is gone."""
+        err = self.error_for(exc)
+        self.discard()
+        if isinstance(err, OutputError) and err.detail.startswith("disk full"):
+            err = _disk_full(self.requested)
+        return err
 
     def commit(self) -> Path:
         """fsyncs the temporary, renames it over the target, fsyncs the folder.

@@ -7,7 +7,6 @@ Layout: ``{"format": "hmd-ssdaf", "version": 1, "variant": name, "config": Model
 from __future__ import annotations
 
 import hashlib
-import os
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +45,8 @@ def save_checkpoint(
     train_state: dict[str, Any] | None = None,
     extra: dict[str, Any] | None = None,
 ) -> None:
-    """Writes a checkpoint atomically (temporary file then rename): never a half file."""
+    """Writes a checkpoint atomically (`inspector.outputs`: temporary file, fsync, rename):
+    never a half file; a full disk is an `OutputError` and the old file stays."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload: dict[str, Any] = {
@@ -60,9 +60,10 @@ def save_checkpoint(
         payload["train_state"] = train_state
     if extra:
         payload["extra"] = extra
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    from inspector.outputs import atomic_output
+
+    with atomic_output(path) as tmp:
+        torch.save(payload, tmp)
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
@@ -142,7 +143,7 @@ def strip_checkpoint(src: str | Path, dst: str | Path) -> None:
     """Copies a checkpoint without its training state (optimiser, RNG): a bundle-sized file."""
     payload = load_checkpoint(src)
     payload.pop("train_state", None)
-    dst = Path(dst)
-    tmp = dst.with_name(dst.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, dst)
+    from inspector.outputs import atomic_output
+
+    with atomic_output(dst, inputs=[src]) as tmp:
+        torch.save(payload, tmp)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import torch
@@ -121,8 +121,10 @@ class FrameSet:
         arrays = {k: np.concatenate(v) for k, v in parts.items()}
         return FrameSet(**arrays, sequences=seqs)
 
-    def save_npz(self, path: str | Path) -> None:
-        """Caches the set (images compressed) so later runs skip decoding the recordings."""
+    def save_npz(self, path: str | Path | BinaryIO) -> None:
+        """Caches the set (images compressed) so later runs skip decoding the recordings.
+
+        ``path``: a file name (numpy adds ``.npz`` when it lacks one) or an open binary file."""
         import json
 
         np.savez_compressed(

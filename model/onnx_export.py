@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -21,21 +22,45 @@ OUTPUT_NAMES = ["bbox_regression", "cls_logits", "field_regression"]
 
 
 def export_onnx(
-    parts: SSDAFParts, path: str | Path, *, opset: int = 17, metadata: dict[str, Any] | None = None
+    parts: SSDAFParts,
+    path: str | Path,
+    *,
+    opset: int = 17,
+    metadata: dict[str, Any] | None = None,
+    inputs: Iterable[str | Path | None] = (),
 ) -> Path:
     """Writes the network (raw head outputs) as ONNX with a dynamic batch axis.
 
     Input ``images`` (B, C, H, W) float32 in [0, 1]; outputs as ``SSDAFOutput``. The model
     config (variant, anchors) is stored in the ONNX metadata ``hmd_ssdaf_config`` so the file
-    is usable without the checkpoint.
+    is usable without the checkpoint. Written atomically (`inspector.outputs`); ``path`` must
+    not be one of ``inputs`` (the checkpoint), compared by inode.
+
+    Raises:
+        InputError: ``path`` is an input, a folder or read-only.
+        OutputError: the file system failed (disk full...); nothing is replaced.
     """
-    import onnx
+    from inspector.outputs import AtomicOutput
 
     path = Path(path)
     model = parts.model.eval()
     h, w = parts.config.image_size
     x = torch.zeros(1, model.in_channels, h, w)
-    tmp = path.with_name(path.name + ".tmp")
+    output = AtomicOutput(path, inputs=inputs)
+    try:
+        _export_to(output.tmp, model, x, opset, parts, metadata)
+    except BaseException as exc:
+        err = output.fail(exc)
+        if err is not None:
+            raise err from None
+        raise
+    output.commit()
+    return path
+
+
+def _export_to(tmp: Path, model, x, opset: int, parts, metadata) -> None:  # noqa: ANN001
+    import onnx
+
     # The TorchScript exporter: the torch.export-based one needs onnxscript, absent here; it is
     # deprecated but exact for this plain convolutional network.
     with torch.no_grad(), warnings.catch_warnings():
@@ -58,8 +83,6 @@ def export_onnx(
         p = m.metadata_props.add()
         p.key, p.value = k, v
     onnx.save(m, str(tmp))
-    tmp.replace(path)
-    return path
 
 
 class OnnxRuntime:

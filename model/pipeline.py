@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from inspector.errors import InputError, ModelError
+from inspector.outputs import atomic_output, check_output, same_file, write_json
 
 from .checkpoint import file_sha256, load_parts
 from .data import load_frames, resolve_data
@@ -45,16 +46,37 @@ def prepare_frames(
     cache: str | Path | None = None,
     progress: bool = False,
 ) -> FrameSet:
-    """Loads the labelled frames (or the ``.npz`` cache, written on first use)."""
+    """Loads the labelled frames (or the ``.npz`` cache, written on first use).
+
+    Raises:
+        InputError: the cache is one of the data files (by inode), or not a frame cache.
+        OutputError: the cache cannot be written (disk full...); nothing is replaced.
+    """
+    if cache is not None:
+        for d in [*data, manifest]:
+            if d is not None and same_file(cache, d):
+                raise InputError(
+                    f"--cache is the data file {d}: give a new .npz path for the cache", path=cache
+                )
     if cache is not None and Path(cache).exists():
         log.info("frames from cache %s", cache)
-        return FrameSet.load_npz(cache)
+        try:
+            return FrameSet.load_npz(cache)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InputError(
+                f"not a frame cache written by --cache ({type(exc).__name__}: {exc}); remove it "
+                "or give another path",
+                path=cache,
+            ) from None
+    if cache is not None:
+        check_output(cache, inputs=[*data, manifest])  # before the decoding work
     recs, man = resolve_data(data, manifest=manifest)
     frames = load_frames(
         recs, manifest=man, input_size=input_size, stride=stride, progress=progress
     )
     if cache is not None:
-        frames.save_npz(cache)
+        with atomic_output(cache, inputs=[*data, manifest]) as tmp, open(tmp, "wb") as fh:
+            frames.save_npz(fh)
     return frames
 
 
@@ -152,7 +174,7 @@ def run_training(
     ]
     info["total_wall_s"] = sum(s["wall_s"] for s in info["sessions"])
     info["train_config"] = config.__dict__
-    run_path.write_text(json.dumps(info, indent=2))
+    write_json(run_path, info, indent=2)
     return result, info
 
 

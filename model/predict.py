@@ -144,16 +144,24 @@ def predict_recording(
 ) -> int:
     """Writes the predictions file of ``source``; returns the number of frames predicted.
 
+    The file is written under a temporary name beside ``out`` and renamed over it only when
+    complete (`SequenceWriter` with ``keep_partial=False``): a kill or an error while an
+    existing predictions file is replaced leaves the old one.
+
     Raises:
-        InputError: ``out`` is the source itself.
+        InputError: ``out`` is the source or the checkpoint (by inode: a hard link too).
         RecordingError: the source cannot be read.
+        OutputError: ``out`` cannot be written (disk full...).
     """
+    from inspector.outputs import check_output
     from inspector.recording.reader import SequenceReader
     from inspector.recording.writer import SequenceWriter
 
     source, out = Path(source), Path(out)
-    if out.resolve() == source.resolve():
+    if out.exists() and out.resolve() == source.resolve():
         raise InputError("the predictions file would overwrite its sequence", path=out)
+    inputs = [source, checkpoint]
+    check_output(out, inputs=inputs)
     run = runtime or torch_runtime(parts)
     parts.postprocess.detections_per_img = top_k
     h, w = parts.config.image_size
@@ -184,7 +192,13 @@ def predict_recording(
 
             bar = tqdm(total=reader.num_frames, desc="predict", unit="frame")
         with SequenceWriter(
-            out, kind="predictions", metadata=meta, sequence_id=reader.sequence_id
+            out,
+            kind="predictions",
+            metadata=meta,
+            sequence_id=reader.sequence_id,
+            inputs=inputs,
+            keep_partial=False,
+            clean_stale=True,
         ) as writer:
             batch: list[Any] = []
 

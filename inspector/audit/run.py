@@ -9,6 +9,7 @@ share and writes the audit file (:mod:`inspector.audit.io`).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from collections.abc import Sequence
@@ -142,6 +143,9 @@ def audit_recording(
         raise InputError("sequence not found", path=source)
     if out.resolve() == source.resolve():
         raise InputError("the audit file would overwrite its sequence", path=out)
+    from inspector.outputs import check_output
+
+    check_output(out, inputs=[source, checkpoint])  # by inode, before any work
     if steps < 1:
         raise InputError(f"--steps {steps}: expected >= 1")
     if dilate_px < 0:
@@ -256,9 +260,21 @@ def _audit(
             from tqdm import tqdm
 
             bar = tqdm(total=len(chosen), desc="audit", unit="frame")
-        with SequenceWriter(
-            out, kind="audit", metadata=meta, sequence_id=reader.sequence_id
-        ) as writer:
+        # Written beside `out` and renamed when complete: an interrupted audit never replaces
+        # an earlier one, and `out` is never the sequence or the checkpoint (by inode).
+        with (
+            SequenceWriter(
+                out,
+                kind="audit",
+                metadata=meta,
+                sequence_id=reader.sequence_id,
+                inputs=[source, checkpoint],
+                keep_partial=False,
+                clean_stale=True,
+            ) as writer,
+            bar if bar is not None else contextlib.nullcontext(),
+        ):
+            # (the bar is closed on the way out too, so an error prints on its own line)
             for i in chosen:
                 fr = reader.frame(i)
                 label = reader.label_at(fr.timestamp_ns)
@@ -323,8 +339,6 @@ def _audit(
                 write_frame_audit(writer, fa)
                 if bar is not None:
                     bar.update(1)
-        if bar is not None:
-            bar.close()
     return AuditRunSummary(
         frames=len(chosen),
         seconds=time.perf_counter() - t0,

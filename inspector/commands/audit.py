@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from inspector.errors import InputError
@@ -71,14 +70,17 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.summary:
         from inspector.audit.summary import format_summary, load_rows, summarize
+        from inspector.outputs import check_output, write_json
 
         for p in args.inputs:
             if not p.is_file():
                 raise InputError("audit file not found", path=p)
+        if args.json is not None:
+            check_output(args.json, inputs=args.inputs)  # by inode, before reading
         table = summarize(load_rows(args.inputs), threshold=args.threshold, top=args.top)
         print(format_summary(table))
         if args.json is not None:
-            args.json.write_text(json.dumps(table.to_dict(), indent=2))
+            write_json(args.json, table.to_dict(), inputs=args.inputs, indent=2)
         return 0
     from inspector.audit.run import audit_recording
 

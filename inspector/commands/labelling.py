@@ -93,12 +93,13 @@ def _bar(total_desc: str, disable: bool):
 
 
 def _label(args: argparse.Namespace) -> int:
-    import json
-
     from inspector.labelling.pipeline import label_capture
     from inspector.labelling.scoring import format_report, score_against_truth
+    from inspector.outputs import check_outputs, write_json
     from inspector.recording.reader import SequenceReader
 
+    inputs = [args.raw, args.handeye, args.tip]
+    check_outputs([args.output, args.json], inputs=inputs)  # before any work
     report = label_capture(
         args.raw,
         args.output,
@@ -113,15 +114,22 @@ def _label(args: argparse.Namespace) -> int:
     print(format_report(report, scores))
     if args.json is not None:
         out = {"labelling": report.metadata(), "truth_errors": scores.as_dict() if scores else None}
-        args.json.write_text(json.dumps(out, indent=1))
+        write_json(args.json, out, inputs=inputs, indent=1)
     return 0
 
 
 def _stats(args: argparse.Namespace) -> int:
     from inspector.errors import InputError
-    from inspector.labelling.stats import accumulate, write_figures
+    from inspector.labelling.stats import accumulate, figure_paths, write_figures
+    from inspector.outputs import check_outputs
     from inspector.recording.reader import SequenceReader
 
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(
+            "--out must be a folder (the figures and stats.json go in it)", path=args.out
+        )
+    outputs = [*figure_paths(args.out), args.rerun]
+    check_outputs(outputs, inputs=args.labelled, parents=True)  # before any work
     readers = []
     try:
         for p in args.labelled:
@@ -132,11 +140,11 @@ def _stats(args: argparse.Namespace) -> int:
     finally:
         for r in readers:
             r.close()
-    paths = write_figures(stats, args.out)
+    paths = write_figures(stats, args.out, inputs=args.labelled)
     if args.rerun is not None:
         from inspector.views.stats_rerun import save_stats_rrd
 
-        save_stats_rrd(stats, str(args.rerun))
+        save_stats_rrd(stats, args.rerun, inputs=args.labelled)
         paths.append(args.rerun)
     c = stats.counts
     print(
@@ -150,6 +158,9 @@ def _stats(args: argparse.Namespace) -> int:
 
 def _import(args: argparse.Namespace) -> int:
     from inspector.labelling.importer import import_directory
+    from inspector.outputs import check_output
+
+    check_output(args.output, inputs=[args.directory])
 
     n = import_directory(
         args.directory,

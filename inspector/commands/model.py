@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -135,9 +134,16 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
+    from inspector.outputs import check_output
     from model.pipeline import prepare_frames, run_training
     from model.train import TrainConfig
 
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(
+            "--out is the run folder (checkpoints, run.json): not a file", path=args.out
+        )
+    if args.rerun is not None:
+        check_output(args.rerun, inputs=[*args.data, args.manifest, args.init])
     _threads(args)
     frames = prepare_frames(
         args.data, manifest=args.manifest, stride=args.stride, cache=args.cache, progress=True
@@ -152,15 +158,21 @@ def _train(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     on_scalars = None
-    rec = None
+    rrd = None
     if args.rerun is not None:
         import rerun as rr
 
+        from inspector.views.rrd_output import RrdOutput
         from inspector.views.train_rerun import RerunScalarLogger
 
         rec = rr.RecordingStream("hmd-inspector-train")
-        rec.save(args.rerun)
-        on_scalars = RerunScalarLogger(rec)
+        rrd = RrdOutput(rec, args.rerun, inputs=[*args.data, args.manifest, args.init])
+        logger = RerunScalarLogger(rec)
+
+        def on_scalars(step: int, scalars: dict[str, float]) -> None:
+            rrd.check()  # a full disk stops the run here, checkpointed, with one line
+            logger(step, scalars)
+
     if args.no_resume and (args.out / "last.pt").exists():
         (args.out / "last.pt").unlink()
     try:
@@ -177,9 +189,12 @@ def _train(args: argparse.Namespace) -> int:
             max_wall_s=None if args.max_minutes is None else args.max_minutes * 60,
             data_description=[str(d) for d in args.data],
         )
-    finally:
-        if rec is not None:
-            rec.flush()
+    except BaseException:
+        if rrd is not None:
+            rrd.discard()
+        raise
+    if rrd is not None:
+        rrd.commit()
     print(
         f"trained {info['title']} to step {result.step} on {info['train_frames']} frames of "
         f"users {info['train_users']} (held out: {info['test_users']}); "
@@ -197,10 +212,13 @@ def _onnx_runtime(parts, workdir: str):  # noqa: ANN001, ANN202
 
 
 def _eval(args: argparse.Namespace) -> int:
+    from inspector.outputs import check_outputs, write_json
     from model.checkpoint import load_parts
     from model.evaluate import format_tables
     from model.pipeline import prepare_frames, run_evaluation
 
+    inputs = [*args.data, args.manifest, args.ckpt]
+    check_outputs([args.json], inputs=[*inputs, args.cache])  # before any work
     _threads(args)
     frames = prepare_frames(
         args.data, manifest=args.manifest, stride=args.stride, cache=args.cache, progress=True
@@ -219,18 +237,24 @@ def _eval(args: argparse.Namespace) -> int:
     res["runtime"] = args.runtime
     print(format_tables(res))
     if args.json is not None:
-        args.json.write_text(json.dumps(res, indent=2))
+        write_json(args.json, res, inputs=inputs, indent=2)
     return 0
 
 
 def _predict(args: argparse.Namespace) -> int:
+    from inspector.outputs import check_output
     from model.checkpoint import file_sha256, load_parts
     from model.predict import predict_recording
 
-    _threads(args)
-    parts, _ = load_parts(args.ckpt)
     name = args.ckpt.stem
     out = args.output or args.recording.with_name(f"{args.recording.stem}.pred-{name}.mcap")
+    if not args.recording.exists():
+        raise InputError("no such file", path=args.recording)
+    if out.exists() and out.resolve() == args.recording.resolve():
+        raise InputError("the predictions file would overwrite its sequence", path=out)
+    check_output(out, inputs=[args.recording, args.ckpt])  # before loading the model
+    _threads(args)
+    parts, _ = load_parts(args.ckpt)
     with tempfile.TemporaryDirectory() as tmp:
         runtime = _onnx_runtime(parts, tmp) if args.runtime == "onnx" else None
         n = predict_recording(
@@ -250,10 +274,17 @@ def _predict(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from inspector.outputs import check_output
     from model.checkpoint import file_sha256, load_parts
     from model.onnx_export import export_onnx
 
+    check_output(args.output, inputs=[args.ckpt])
     parts, _ = load_parts(args.ckpt)
-    export_onnx(parts, args.output, metadata={"checkpoint_sha256": file_sha256(args.ckpt)})
+    export_onnx(
+        parts,
+        args.output,
+        metadata={"checkpoint_sha256": file_sha256(args.ckpt)},
+        inputs=[args.ckpt],
+    )
     print(f"wrote {parts.title} as ONNX to {args.output}")
     return 0

@@ -13,6 +13,11 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "--json", action="store_true", help="print the summary as JSON instead of text"
         )
+        parser.add_argument(
+            "--verify",
+            action="store_true",
+            help="also read the whole file: every chunk's CRC and every stored image's integrity",
+        )
         parser.set_defaults(func=_info)
     elif name == "recover":
         parser.add_argument("broken", type=Path, help="the truncated .mcap recording")
@@ -33,10 +38,23 @@ def _info(args: argparse.Namespace) -> int:
     from inspector.recording import format_info, summarize
 
     info = summarize(args.recording)
+    checked = None
+    if args.verify:
+        from inspector.recording.info import verify
+
+        checked = verify(args.recording)
     if args.json:
-        print(json.dumps(info.to_dict(), indent=2))
+        out = info.to_dict()
+        if checked is not None:
+            out["verified"] = {"chunks": checked[0], "images": checked[1]}
+        print(json.dumps(out, indent=2))
     else:
         print(format_info(info))
+        if checked is not None:
+            print(
+                f"verified: {checked[0]} chunks, every CRC matches; {checked[1]} stored images "
+                "intact (format, size, PNG CRCs)"
+            )
     return 0
 
 
@@ -57,6 +75,10 @@ def _recover(args: argparse.Namespace) -> int:
     print(f"  complete chunks        {report.chunks_saved}")
     if not report.source_complete:
         print(f"  bytes dropped          {report.bytes_dropped} (damaged tail: {report.error})")
+    if report.chunks_damaged:
+        print(f"  damaged chunks skipped {report.chunks_damaged}")
+        for d in report.damage:
+            print(f"    {d}")
     if report.unpaired_images_dropped:
         print(f"  unpaired images dropped {report.unpaired_images_dropped}")
     print("  saved per topic (messages, last time, behind the newest saved message):")

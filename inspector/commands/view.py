@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import signal
 import threading
 from contextlib import ExitStack
@@ -193,14 +192,14 @@ def run_view(args: argparse.Namespace) -> int:
         if mode is None:
             mode = "spawn" if rerun_sinks.has_display() else "web"
         viewer = None
-        partial = None
+        output = None
         if mode == "save":
-            out = Path(args.save)
-            if out.parent and not out.parent.exists():
-                raise InputError("output folder does not exist", path=out.parent)
-            # Write beside and rename at the end: an existing file is never left half-written.
-            partial = out.with_name(out.name + ".partial")
-            rec.save(partial, default_blueprint=blueprint)
+            from inspector.views.rrd_output import RrdOutput
+
+            # Our own writer, not Rerun's file sink (which hangs on a full disk); written
+            # beside and renamed at the end, and never over an input.
+            inputs = [args.recording, *args.pred, *getattr(args, "audit", [])]
+            output = RrdOutput(rec, args.save, inputs=inputs, blueprint=blueprint)
         elif mode == "web":
             viewer = stack.enter_context(
                 rerun_sinks.start_web_viewer(host=args.host, web_port=args.port)
@@ -209,11 +208,14 @@ def run_view(args: argparse.Namespace) -> int:
             print(f"Rerun web viewer: {viewer.url}", flush=True)
         else:
             rec.spawn(default_blueprint=blueprint)
+        frames = source.frames(start, stop, args.every, encoded=args.image_format == "source")
+        if output is not None:
+            frames = output.guard(frames)
         try:
             summary = log_sequence(
                 rec,
                 source.rig,
-                source.frames(start, stop, args.every, encoded=args.image_format == "source"),
+                frames,
                 sources=source.sources,
                 info=source.info(),
                 rectify=rectified,
@@ -221,16 +223,19 @@ def run_view(args: argparse.Namespace) -> int:
             )
             for audit in audits:
                 _log_audit(rec, audit, source, start, stop)
-            rec.flush()
+            if output is not None:
+                output.commit()
+            else:
+                rec.flush()
         except BaseException:
-            rec.disconnect()
-            if partial is not None:
-                partial.unlink(missing_ok=True)
+            if output is not None:
+                output.discard()
+            else:
+                rec.disconnect()
             raise
-        if mode != "web":
+        if mode == "spawn":
             rec.disconnect()
-        if partial is not None:
-            os.replace(partial, args.save)
+        if output is not None:
             print(f"wrote {args.save}")
         print(summary.markdown())
         if viewer is not None and not args.no_wait:
@@ -265,6 +270,9 @@ def run_serve(args: argparse.Namespace) -> int:
 
     with ExitStack() as stack:
         source = _open_source(stack, args.recording, args.pred)
+        # Every stored image checked once (headers, PNG CRCs; ~0.6 ms each): a damaged or
+        # wrong-size image is refused now, not when the slider reaches it.
+        source.sequence.verify_images()
         layer, threshold = None, 3.0
         if getattr(args, "audit", None) is not None:
             from inspector.audit.summary import DEFAULT_THRESHOLD

@@ -30,10 +30,10 @@ simulated capture, and to hand a capture to other tools).
 from __future__ import annotations
 
 import csv
+import heapq
 import json
 import logging
-import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -106,7 +106,21 @@ def _read_csv(
     """(timestamps int64 (N,), values float64 (N, C), optional column or None), time-checked."""
     if not path.is_file():
         raise InputError("file missing", path=path)
-    with path.open(newline="") as fh:
+    try:
+        return _parse_csv(path, columns, optional)
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"not a text CSV (undecodable byte at position {exc.start}): expected UTF-8 text",
+            path=path,
+        ) from None
+    except csv.Error as exc:
+        raise InputError(f"malformed CSV: {exc}", path=path) from None
+
+
+def _parse_csv(
+    path: Path, columns: tuple[str, ...], optional: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    with path.open(newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
         header = next(reader, None)
         if header is None:
@@ -178,24 +192,34 @@ def _read_poses(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     return t, ok, T, tracked
 
 
-def _write_poses(w: SequenceWriter, parsed, topic: str, subject: str | None) -> None:
+_Write = tuple[int, int, Callable[[SequenceWriter], None]]  # (log time, order, write)
+
+
+def _pose_writes(parsed, topic: str, subject: str | None, order: int) -> Iterator[_Write]:
+    """The writes of a pose CSV (and its /vicon/status events), in time order."""
     t, ok, T, tracked = parsed
-    for ti, Ti in zip(t[ok], T, strict=True):
-        w.write_pose(topic, int(ti), Ti, frame_id="vicon")
-    if subject is not None and tracked is not None:
-        state = True
-        for ti, good in zip(t, ok, strict=True):
-            if bool(good) != state:
-                state = bool(good)
-                w.write_json(s.TOPIC_VICON_STATUS, int(ti), {"subject": subject, "tracked": state})
+    poses = iter(zip(t[ok], T, strict=True))
+    state = True
+    for ti, good in zip(t, ok, strict=True):
+        tk = int(ti)
+        if subject is not None and tracked is not None and bool(good) != state:
+            state = bool(good)
+            event = {"subject": subject, "tracked": state}
+            yield tk, order, lambda w, tk=tk, e=event: w.write_json(s.TOPIC_VICON_STATUS, tk, e)
+        if good:
+            _, Ti = next(poses)
+            yield (
+                tk,
+                order + 1,
+                lambda w, tk=tk, Ti=Ti: w.write_pose(topic, tk, Ti, frame_id="vicon"),
+            )
 
 
-def _write_imu(w: SequenceWriter, parsed, topic: str) -> None:
+def _imu_writes(parsed, topic: str, order: int) -> Iterator[_Write]:
     t, v, _ = parsed
     for ti, row in zip(t, v, strict=True):
-        w.write_json(
-            topic, int(ti), {"gyro_rad_s": row[:3].tolist(), "accel_m_s2": row[3:].tolist()}
-        )
+        msg = {"gyro_rad_s": row[:3].tolist(), "accel_m_s2": row[3:].tolist()}
+        yield int(ti), order, lambda w, tk=int(ti), m=msg: w.write_json(topic, tk, m)
 
 
 def _json(path: Path) -> Any:
@@ -282,28 +306,51 @@ def import_directory(
         if tip.is_dir()
         else None
     )
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
-        with SequenceWriter(tmp, kind="raw", rig=rig, metadata=records) as w:
-            for i, ((t, p0), (_, p1)) in enumerate(zip(cam0, cam1, strict=True)):
+    n = len(cam0)
+
+    def pairs() -> Iterator[_Write]:
+        for i, ((t, p0), (_, p1)) in enumerate(zip(cam0, cam1, strict=True)):
+
+            def write(w: SequenceWriter, i: int = i, t: int = t, p0=p0, p1=p1) -> None:  # noqa: ANN001
                 w.write_images(i, t, _read_image(p0, size), _read_image(p1, size))
                 if progress is not None:
-                    progress(i + 1, len(cam0))
-            for name, (topic, subject) in _POSE_FILES.items():
-                _write_poses(w, poses[name], topic, subject)
-            for topic, parsed in imus.items():
-                _write_imu(w, parsed, topic)
-            for t, p in he_images:
-                w.write_image(s.TOPIC_HANDEYE_IMAGE, t, _read_image(p, size), frame_id="cam0")
-            if he_poses is not None:
-                _write_poses(w, he_poses, s.TOPIC_HANDEYE_HEADSET, None)
-            if tip_poses is not None:
-                _write_poses(w, tip_poses[0], s.TOPIC_TIP_CONTROLLER, None)
-                _write_poses(w, tip_poses[1], s.TOPIC_TIP_TIP, None)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+                    progress(i + 1, n)
+
+            yield t, 0, write
+
+    streams: list[Iterable[_Write]] = [pairs()]
+    for k, (name, (topic, subject)) in enumerate(_POSE_FILES.items()):
+        streams.append(_pose_writes(poses[name], topic, subject, 10 + 2 * k))
+    for k, (topic, parsed) in enumerate(imus.items()):
+        streams.append(_imu_writes(parsed, topic, 20 + k))
+    streams.append(
+        (
+            t,
+            30,
+            lambda w, t=t, p=p: w.write_image(
+                s.TOPIC_HANDEYE_IMAGE, t, _read_image(p, size), frame_id="cam0"
+            ),
+        )
+        for t, p in he_images
+    )
+    if he_poses is not None:
+        streams.append(_pose_writes(he_poses, s.TOPIC_HANDEYE_HEADSET, None, 31))
+    if tip_poses is not None:
+        streams.append(_pose_writes(tip_poses[0], s.TOPIC_TIP_CONTROLLER, None, 33))
+        streams.append(_pose_writes(tip_poses[1], s.TOPIC_TIP_TIP, None, 35))
+    # Every stream in time order, merged: a cut file keeps each up to about a second before the
+    # cut. Written beside `out` and renamed when complete; a failure leaves `out` as it was.
+    with SequenceWriter(
+        out,
+        kind="raw",
+        rig=rig,
+        metadata=records,
+        inputs=[src],
+        keep_partial=False,
+        clean_stale=True,
+    ) as w:
+        for _, _, write in heapq.merge(*streams, key=lambda m: (m[0], m[1])):
+            write(w)
     return len(t0)
 
 

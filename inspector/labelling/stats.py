@@ -18,7 +18,6 @@ float per frame per histogram.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -194,16 +193,37 @@ class DatasetStats:
         }
 
 
-def write_figures(stats: DatasetStats, out_dir: str | Path) -> list[Path]:
-    """Writes the §3.4 figures as PNG and ``stats.json`` into ``out_dir``; returns the paths."""
+#: The files `write_figures` writes into its folder.
+FIGURE_FILES = ("heatmap.png", "box_size.png", "position.png", "orientation.png", "stats.json")
+
+
+def figure_paths(out_dir: str | Path) -> list[Path]:
+    """The paths `write_figures` will write (to check them before any work)."""
+    return [Path(out_dir) / name for name in FIGURE_FILES]
+
+
+def write_figures(
+    stats: DatasetStats, out_dir: str | Path, *, inputs: Iterable[str | Path] = ()
+) -> list[Path]:
+    """Writes the §3.4 figures as PNG and ``stats.json`` into ``out_dir`` (created); returns
+    the paths. Each file is written atomically (`inspector.outputs`); none may be an input.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from inspector.outputs import atomic_output, check_outputs, write_json
+
+    inputs = list(inputs)
+    check_outputs(figure_paths(out_dir), inputs=inputs, parents=True)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     paths = []
+
+    def save(fig: Any, path: Path) -> None:
+        with atomic_output(path, inputs=inputs) as tmp:
+            fig.savefig(tmp, dpi=100, format="png")
+
     kept = stats.counts["kept"]
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
@@ -215,7 +235,7 @@ def write_figures(stats: DatasetStats, out_dir: str | Path) -> list[Path]:
         fig.colorbar(im, ax=ax, label="frames")
     fig.tight_layout()
     paths.append(out / "heatmap.png")
-    fig.savefig(paths[-1], dpi=100)
+    save(fig, paths[-1])
     plt.close(fig)
 
     hists = stats.histograms()
@@ -235,11 +255,11 @@ def write_figures(stats: DatasetStats, out_dir: str | Path) -> list[Path]:
         fig.suptitle(f"{title}, {kept} kept frames")
         fig.tight_layout()
         paths.append(out / fname)
-        fig.savefig(paths[-1], dpi=100)
+        save(fig, paths[-1])
         plt.close(fig)
 
     paths.append(out / "stats.json")
-    paths[-1].write_text(json.dumps(stats.to_json(), indent=1))
+    write_json(paths[-1], stats.to_json(), inputs=inputs, indent=1)
     return paths
 
 

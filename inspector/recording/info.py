@@ -15,7 +15,7 @@ import numpy as np
 from . import schema as s
 from .reader import SequenceReader, TopicInfo
 
-__all__ = ["RecordingInfo", "ViconGap", "find_gaps", "format_info", "summarize"]
+__all__ = ["RecordingInfo", "ViconGap", "find_gaps", "format_info", "summarize", "verify"]
 
 #: A Vicon gap is an interval between consecutive samples longer than this many sample periods.
 GAP_PERIODS = 3.0
@@ -93,6 +93,22 @@ def find_gaps(times_ns: np.ndarray, *, periods: float = GAP_PERIODS) -> tuple[in
         ViconGap(int(times_ns[i]), int(dt[i]), max(0, round(int(dt[i]) / period) - 1)) for i in idx
     ]
     return period, gaps
+
+
+def verify(path: str | Path) -> tuple[int, int]:
+    """Reads the whole file: every chunk (its CRC) and every stored camera image (`imagecheck`).
+
+    Returns:
+        (chunks checked, images checked).
+
+    Raises:
+        RecordingError: the first damaged chunk or image, naming it.
+    """
+    with SequenceReader(path) as rd:
+        for ci in range(len(rd.mcap.chunk_indexes)):
+            rd.mcap.chunk_data(ci)
+        images = rd.verify_images()
+        return len(rd.mcap.chunk_indexes), images
 
 
 def summarize(path: str | Path) -> RecordingInfo:

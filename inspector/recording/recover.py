@@ -66,6 +66,8 @@ class RecoveryReport:
         topics: message count per topic in the rebuilt file.
         last_ns: per topic, the log time of its last message in the rebuilt file.
         error: why reading stopped (the damaged tail), or None.
+        chunks_damaged: whole chunks skipped because their data is damaged (CRC).
+        damage: what was wrong with each, with its time span.
         foreign: the source is not an hmd-inspector recording (re-indexed as asked).
         kind: the source's kind (``raw``, ``labelled``...), None for a foreign file.
     """
@@ -80,6 +82,8 @@ class RecoveryReport:
     topics: dict[str, int] = field(default_factory=dict)
     last_ns: dict[str, int] = field(default_factory=dict)
     error: str | None = None
+    chunks_damaged: int = 0
+    damage: list[str] = field(default_factory=list)
     foreign: bool = False
     kind: str | None = None
 
@@ -177,19 +181,29 @@ class _Scan:
 
 
 def _records(fh: BinaryIO, size: int, report: RecoveryReport | None) -> Iterator[Any]:
-    """Top-level records, each chunk validated, until the end or the first damaged record."""
+    """Top-level records, each chunk validated, until the end or the first record that cannot
+    be parsed. A whole chunk whose data is damaged (CRC, decompression) is skipped and the
+    records after it are kept: its length, read before its data, is intact."""
     it = StreamReader(fh, emit_chunks=True, record_size_limit=max(size, 1)).records
     while True:
         try:
             rec = next(it)
-            if isinstance(rec, Chunk):
-                _check_chunk(rec)
         except StopIteration:
             return
         except Exception as exc:  # anything that fails to parse is the damaged tail
             if report is not None:
                 report.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             return
+        if isinstance(rec, Chunk):
+            try:
+                _check_chunk(rec)
+            except Exception as exc:
+                if report is not None:
+                    report.chunks_damaged += 1
+                    report.damage.append(
+                        f"a chunk of {rec.message_start_time}..{rec.message_end_time} ns: {exc}"
+                    )
+                continue
         yield rec
 
 

@@ -337,9 +337,7 @@ class SequenceWriter:
                 err = OutputError(detail, path=self.path)
                 self._out.done = True  # neither renamed nor removed
             else:
-                self._out.discard()
-                if isinstance(err, OutputError) and err.detail.startswith("disk full"):
-                    err = self._out.error_for(exc) or err  # free space without the temporary
+                err = self._out.fail(exc) or err
             _signals.unregister(self)
             raise err from None
 

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from inspector.errors import InputError
-from inspector.outputs import temporaries_of, write_text
+from inspector.outputs import output_error, temporaries_of, write_text
 
 from .sequence import SequenceSimulator, SynthConfig
 from .users import NUM_USERS
@@ -190,8 +190,13 @@ def folder_lock(folder: Path) -> Iterator[None]:
                 "for it to finish or choose another folder",
                 path=folder,
             ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError as exc:
+            raise output_error(exc, path) or InputError(
+                f"cannot write the lock file: {exc.strerror}", path=path
+            ) from None
         yield
     finally:
         os.close(fd)  # releases the lock

@@ -15,6 +15,9 @@ The caller passes the ``rr.RecordingStream``; the global stream is never used.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from pathlib import Path
+
 import cv2
 import numpy as np
 import rerun as rr
@@ -62,12 +65,18 @@ def log_stats(stats: DatasetStats, rec: rr.RecordingStream) -> None:
     )
 
 
-def save_stats_rrd(stats: DatasetStats, path: str) -> None:
-    """Writes ``stats`` to a new ``.rrd`` file at ``path``."""
+def save_stats_rrd(
+    stats: DatasetStats, path: str | Path, *, inputs: Iterable[str | Path] = ()
+) -> None:
+    """Writes ``stats`` to an ``.rrd`` file at ``path`` (atomically, never over an input; a
+    full disk is an `OutputError`: `rrd_output.RrdOutput`)."""
+    from .rrd_output import RrdOutput
+
     rec = rr.RecordingStream("hmd_inspector_stats")
-    rec.save(path)
+    out = RrdOutput(rec, path, inputs=inputs)
     try:
         log_stats(stats, rec)
-    finally:
-        rec.flush()
-        rec.disconnect()
+    except BaseException:
+        out.discard()
+        raise
+    out.commit()
