@@ -416,6 +416,8 @@ def build_cases(fx: Fixtures) -> list[Case]:
             kind,
             ["predict", str(p), "--ckpt", str(ck), "-o", str(out / "p.mcap"), "--threads", "2"],
             [p, ck],
+            # predictions depend on the images only: a label's value is none of its business
+            expect="ok" if kind in ("NaN label", "Infinity label") else "error",
         )
         add("eval", "--data", kind, ["eval", "--ckpt", str(ck), "--data", str(p)], [p, ck])
         add(

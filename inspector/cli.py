@@ -65,6 +65,18 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _close_progress_bars() -> None:
+    """Ends any progress bar still drawn, so the error line starts a line of its own."""
+    tqdm = sys.modules.get("tqdm")
+    if tqdm is None:
+        return
+    for bar in list(getattr(tqdm.tqdm, "_instances", ())):
+        try:
+            bar.close()
+        except Exception:  # a bar that cannot close must not hide the error
+            pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     names = {name for name, _, _ in COMMANDS}
@@ -81,6 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except InspectorError as exc:
+        _close_progress_bars()
         print(f"inspector {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

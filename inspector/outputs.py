@@ -134,6 +134,7 @@ def check_output(
     *,
     inputs: Iterable[PathLike | None] = (),
     parents: bool = False,
+    probe: bool = True,
 ) -> Path:
     """Checks that ``target`` may be written as a file, before any work is done.
 
@@ -143,6 +144,8 @@ def check_output(
             not be, compared by inode.
         parents: create missing parent folders (for outputs users expect to be created, such
             as a run folder); otherwise a missing folder is an error.
+        probe: also create (and remove) an empty temporary beside the target, which catches
+            what permission bits do not tell (``/proc``, a read-only or full file system).
 
     Returns:
         The path that will be replaced (``target`` with a symlink followed).
@@ -150,6 +153,7 @@ def check_output(
     Raises:
         InputError: the target is a folder, not a regular file, read-only, one of the inputs,
             or its folder is missing (without ``parents``), not a folder or not writable.
+        OutputError: the probe cannot create a file there.
     """
     path = _resolve_target(target)
     st = _stat(path)
@@ -191,6 +195,14 @@ def check_output(
         if _read_only_fs(folder):
             raise InputError("output folder is on a read-only file system", path=folder)
         raise InputError("output folder is not writable", path=folder)
+    if probe:
+        # os.access says yes to root everywhere, /proc included: creating a file tells.
+        tmp = _temp_name(path)
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+        except OSError as exc:
+            raise _os_error(exc, Path(target)) from None
+        os.unlink(tmp)
     return path
 
 
@@ -428,7 +440,7 @@ class AtomicOutput:
     ) -> None:
         self.requested = Path(target)
         self._inputs = [Path(p) for p in inputs if p is not None]
-        self.target = check_output(target, inputs=self._inputs, parents=parents)
+        self.target = check_output(target, inputs=self._inputs, parents=parents, probe=False)
         if clean_stale:
             remove_stale_temporaries(self.target)
         st = _stat(self.target)
@@ -494,7 +506,7 @@ class AtomicOutput:
                     f"({self.tmp})",
                     path=self.requested,
                 )
-            check_output(self.target, inputs=self._inputs)
+            check_output(self.target, inputs=self._inputs, probe=False)
             _fsync_file(self.tmp)
             os.replace(self.tmp, self.target)
             self.done = True

@@ -58,6 +58,8 @@ def prepare_frames(
                 raise InputError(
                     f"--cache is the data file {d}: give a new .npz path for the cache", path=cache
                 )
+    if cache is not None and Path(cache).is_dir():
+        raise InputError("--cache is a folder: give a .npz file name", path=cache)
     if cache is not None and Path(cache).exists():
         log.info("frames from cache %s", cache)
         try:

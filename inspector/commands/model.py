@@ -142,6 +142,8 @@ def _train(args: argparse.Namespace) -> int:
         raise InputError(
             "--out is the run folder (checkpoints, run.json): not a file", path=args.out
         )
+    # The run folder is created, and a file made in it, before the data is loaded.
+    check_output(args.out / "run.json", inputs=[*args.data, args.manifest], parents=True)
     if args.rerun is not None:
         check_output(args.rerun, inputs=[*args.data, args.manifest, args.init])
     _threads(args)

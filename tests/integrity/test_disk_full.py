@@ -74,16 +74,20 @@ def test_predict_on_a_full_disk(
 def test_recover_synth_dataset_and_stats_on_a_full_disk(
     labelled: Path, full_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    target = _prepare(full_dir, "fixed.mcap")
+    stats = full_dir / "stats"
+    stats.mkdir()
+    targets = [full_dir / "fixed.mcap", full_dir / "s.mcap", stats / "heatmap.png"]
+    for t in targets:
+        t.write_bytes(OLD)
+    if os.path.ismount(full_dir):
+        fill(full_dir)
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(labelled.read_bytes()[:1_500_000])
-    assert main(["recover", str(cut), "-o", str(target)]) == 2
-    _check(capsys, target)
-    target = full_dir / "s.mcap"
-    target.write_bytes(OLD)
+    assert main(["recover", str(cut), "-o", str(targets[0])]) == 2
+    _check(capsys, targets[0])
     quick = ["--frames", "2", "--size", "192x144", "--handeye-views", "3", "--no-progress"]
-    assert main(["synth", str(target), *quick]) == 2
-    _check(capsys, target)
+    assert main(["synth", str(targets[1]), *quick]) == 2
+    _check(capsys, targets[1])
     dataset = full_dir / "ds"
     args = ["--users", "1", "--patterns", "rest", "--controllers", "v1"]
     args += ["--frames-per-sequence", "2", "--handeye-views", "3", "--size", "192x144"]
@@ -91,11 +95,8 @@ def test_recover_synth_dataset_and_stats_on_a_full_disk(
     err = capsys.readouterr().err.strip()
     assert code == 2 and "disk full" in err and len(err.splitlines()) == 1, err
     assert not (dataset / "u01_rest_v1.mcap").exists()
-    stats = full_dir / "stats"
-    stats.mkdir()
-    (stats / "stats.json").write_bytes(OLD)
     assert main(["stats", str(labelled), "--out", str(stats)]) == 2
-    _check(capsys, stats / "stats.json")
+    _check(capsys, targets[2])
 
 
 def test_view_save_on_a_full_disk_does_not_hang(labelled: Path, tmp_path: Path) -> None:
@@ -161,11 +162,14 @@ def test_unwritable_places_give_one_line(
     def run(out: Path) -> str:
         args = [a.format(raw=synth_raw, lab=labelled, out=out, dir=tmp_path / "st") for a in argv]
         assert main(args) == 2
-        err = capsys.readouterr().err.strip()
-        assert len(err.splitlines()) == 1 and "Traceback" not in err, err
-        return err
+        err = capsys.readouterr().err
+        errors = [ln.rsplit("\r", 1)[-1] for ln in err.splitlines() if ": error:" in ln]
+        assert len(errors) == 1 and errors[0].startswith("inspector ") and "Traceback" not in err
+        return errors[0]
 
     for out, needle in places:
+        if "--cache" in argv and out == ro_file:
+            needle = "not a frame cache"  # an existing --cache file is read, not written
         assert needle in run(out)
     assert ro_file.read_bytes() == OLD
     with read_only_folder(tmp_path / "rofs") as rofs:
