@@ -100,3 +100,17 @@ def test_recover_reports_per_topic_and_refuses_a_foreign_file(
     out = capsys.readouterr().out
     assert "a foreign MCAP file (not an hmd-inspector recording), re-indexed as asked" in out
     assert "/other" in out
+
+
+def test_import_merges_its_files_in_time_order(synth_raw: Path, tmp_path: Path) -> None:
+    from inspector.labelling.importer import export_directory
+
+    folder = tmp_path / "capture"
+    with SequenceReader(synth_raw) as rd:
+        export_directory(rd, folder)
+    out = tmp_path / "imported.mcap"
+    assert main(["import", str(folder), "-o", str(out), "--no-progress"]) == 0
+    with McapFile(out) as f:
+        times = [m.log_time for m in f.iter_file_order()]
+        assert times == sorted(times)  # images, Vicon, IMU and calibrations interleaved
+        assert max(c.message_end_time - c.message_start_time for c in f.chunk_indexes) <= 1e9
