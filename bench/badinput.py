@@ -549,6 +549,7 @@ def build_cases(fx: Fixtures) -> list[Case]:
             ["score", str(lab), "--ckpt", str(ck), "--db", str(p)],
             [lab, ck, p],
             owner=review,
+            expect="ok" if kind == "missing file" else "error",  # score creates a missing one
         )
     for kind, p in fx.bad["capture"].items():
         files = sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]

@@ -272,6 +272,12 @@ def _os_error(exc: OSError, path: Path, *, creating_folder: bool = False) -> Ins
     if code == errno.EISDIR:
         return OutputError(f"{what} is a folder; give a file name", path=path)
     if code in (errno.ENOENT, errno.ENOTDIR):
+        if path.parent.is_dir():  # a folder that refuses new files: /proc, /sys
+            return OutputError(
+                f"{what} cannot be created in {path.parent} ({exc.strerror}): not a folder for "
+                "files",
+                path=path,
+            )
         return OutputError(f"{what}'s folder does not exist or is not a folder", path=path)
     if code == errno.EFBIG:
         return OutputError(f"{what} is too large for its file system", path=path)
