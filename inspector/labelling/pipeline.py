@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +44,14 @@ from .cube import HAND_CUBE_TIP, TIP_KEYPOINTS
 from .labels import Calibrations, FrameLabels, compute_labels
 from .tip import TipResult
 
-__all__ = ["LABELLING_META", "LabelReport", "label_capture", "read_vicon"]
+__all__ = [
+    "LABELLING_META",
+    "LabelReport",
+    "label_capture",
+    "label_stream_writes",
+    "read_vicon",
+    "write_label_streams",
+]
 
 log = logging.getLogger(__name__)
 
@@ -235,16 +242,28 @@ def label_capture(
     return report
 
 
-def _label_writes(
-    rig, labels: FrameLabels, progress: Callable[[int, int], None] | None
+def label_stream_writes(
+    rig,
+    labels: FrameLabels,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    cube_tip: np.ndarray | None = None,
+    extra: Callable[[int], dict[str, Any]] | None = None,
 ) -> Iterator[tuple[int, Callable[[SequenceWriter], None]]]:
-    """(timestamp_ns, write) of each frame's label, annotations and /tf, in time order."""
+    """``(timestamp_ns, write(writer))`` of each frame's ``/labels``, ``/cam0/annotations``,
+    ``/cam1/annotations`` and ``/tf``, in time order: what `SequenceWriter.copy_messages`
+    (``interleave=``) or a merge with other streams interleaves, so a cut file keeps the labels.
+
+    Args: as `write_label_streams`.
+    """
     T_cam1_cam0 = se3_inverse(rig.T_cam0_cam1)
     n = len(labels)
 
     def frame(i: int) -> Callable[[SequenceWriter], None]:
         def write(w: SequenceWriter) -> None:
             rec = labels.record(i)
+            if extra is not None:
+                rec = replace(rec, **extra(i))
             ts = int(labels.timestamp_ns[i])
             w.write_json(s.TOPIC_LABELS, ts, rec.to_json())
             T0 = labels.T_cam0_tip[i]
@@ -258,7 +277,9 @@ def _label_writes(
                 w.write_image_annotations(
                     topic,
                     ts,
-                    **frame_annotations(cam, T, rec.cams[k], kept=kept, reasons=rec.reasons),
+                    **frame_annotations(
+                        cam, T, rec.cams[k], kept=kept, reasons=rec.reasons, cube_tip=cube_tip
+                    ),
                 )
             w.write_transforms(
                 s.TOPIC_TF, ts, [("vicon", "cam0", labels.T_vicon_cam0[i]), ("cam0", "tip", T0)]
@@ -294,5 +315,31 @@ def _write(
         clean_stale=True,
     ) as w:
         w.copy_metadata(reader)
-        w.copy_messages(reader, interleave=_label_writes(rig, labels, progress))
+        w.copy_messages(reader, interleave=label_stream_writes(rig, labels, progress=progress))
         w.add_metadata(LABELLING_META, report.metadata())
+
+
+def write_label_streams(
+    w: SequenceWriter,
+    rig,
+    labels: FrameLabels,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    cube_tip: np.ndarray | None = None,
+    extra: Callable[[int], dict[str, Any]] | None = None,
+) -> None:
+    """Writes ``/labels``, ``/cam0/annotations``, ``/cam1/annotations`` and ``/tf`` of every frame,
+    one after the other (to interleave them with other streams, merge `label_stream_writes`).
+
+    Args:
+        w: an open ``labelled`` writer.
+        rig: the sequence's stereo rig.
+        labels: the frames' labels.
+        progress: ``progress(done, total)``.
+        cube_tip: (8, 3) the cube the labels were computed with; None: ``HAND_CUBE_TIP``.
+        extra: optional fields of frame i's ``FrameLabel`` to set (e.g. ``visibility``).
+    """
+    for _, write in label_stream_writes(
+        rig, labels, progress=progress, cube_tip=cube_tip, extra=extra
+    ):
+        write(w)

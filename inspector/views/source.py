@@ -19,6 +19,7 @@ import numpy as np
 from inspector.errors import InputError
 from inspector.geometry.conventions import T_from_list
 from inspector.geometry.rig import StereoRig
+from inspector.labelling.cube import hand_cube_from_metadata
 from inspector.recording import schema as s
 from inspector.recording.records import FrameLabel, PredictionFrame
 
@@ -154,6 +155,8 @@ class SequenceSource:
             self.sources.append(self._check_prediction(p))
         meta = sequence.metadata
         self.T_headset_cam0 = self._handeye(meta)
+        #: (8, 3) the cube the labels were computed with (metadata ``labelling.hand_cube_tip``).
+        self.hand_cube_tip = hand_cube_from_metadata(meta.get("labelling"))
 
     # ------------------------------------------------------------------------------------
 
@@ -227,6 +230,7 @@ class SequenceSource:
             num_frames=self.num_frames,
             session=dict(meta.get(s.META_SESSION) or {}),
             extra=extra,
+            hand_cube_tip=self.hand_cube_tip,
         )
 
     def frames(
