@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import logging
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,6 +123,13 @@ def _status_events(frame_ns: np.ndarray, annotated: np.ndarray) -> list[tuple[in
     return events
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def import_hot3d_clip(
     clip_path: str | Path,
     out: str | Path,
@@ -158,7 +166,10 @@ def import_hot3d_clip(
     with open_clip(clip_path, object_id=object_id) as clip:
         model = find_model(clip_path, clip.object_id, None if models is None else Path(models))
         inputs = [*clip.input_files(), model]
-        check_output(out, inputs=inputs)  # by inode, before any work
+        for src in inputs:
+            if _same_file(out, src):
+                raise InputError("the output would overwrite an input; choose another -o", path=out)
+        check_output(out, inputs=inputs)  # hard links, folders, read-only: before any work
         lo, hi = glb_bounding_box(model)
         cube = cube_from_box(lo, hi)
         counts = _write(
