@@ -223,12 +223,15 @@ def build_fixtures(
     log: Callable[[str], None] = print,
     raw: Path | None = None,
     labelled: Path | None = None,
+    review_and_audit: bool = True,
 ) -> Fixtures:
     """The good files (a few minutes on a loaded 2-core machine) and their damaged copies.
 
     Args:
         raw, labelled: an existing simulated capture (60 frames, 192x144) and its labelled
             sequence to copy instead of making them (the tests pass their session fixtures).
+        review_and_audit: also make the audit file and the review database (and the cases
+            that need them); the tests leave them to the bench.
     """
     from inspector.labelling.importer import export_directory
     from inspector.recording import SequenceReader
@@ -272,6 +275,8 @@ def build_fixtures(
         ),
         (db, ["score", str(lab), "--ckpt", str(ckpt), "--db", str(db), "--threads", "2"]),
     ]
+    if not review_and_audit:
+        steps = steps[:2]
     if not ckpt.exists():
         shutil.copyfile(BUNDLED, ckpt)
     for path, argv in steps:
@@ -288,9 +293,10 @@ def build_fixtures(
     _damaged_copies(fx, "raw", raw, labels=False)
     _damaged_copies(fx, "lab", lab, labels=True)
     _damaged_copies(fx, "pred", pred, labels=False)
-    _damaged_copies(fx, "audit", audit, labels=False)
+    if review_and_audit:
+        _damaged_copies(fx, "audit", audit, labels=False)
+        _bad_files(fx, "db", db, ".sqlite")
     _bad_files(fx, "ckpt", ckpt, ".pt")
-    _bad_files(fx, "db", db, ".sqlite")
     _bad_captures(fx)
     full, ro = root / "mnt-full", root / "mnt-ro"
     if _mount("tmpfs", full, "size=256k,mode=0777"):
@@ -484,7 +490,7 @@ def build_cases(fx: Fixtures) -> list[Case]:
             ["serve", str(lab), "--pred", str(p), "--port", _free_port()],
             [lab, p],
         )
-    for kind, p in fx.bad["audit"].items():
+    for kind, p in fx.bad.get("audit", {}).items():
         add(
             "audit --summary",
             "AUDIT",
@@ -525,7 +531,7 @@ def build_cases(fx: Fixtures) -> list[Case]:
             [lab, p],
             owner=review,
         )
-    for kind, p in fx.bad["db"].items():
+    for kind, p in fx.bad.get("db", {}).items():
         add(
             "review",
             "--db",
@@ -664,7 +670,7 @@ def build_cases(fx: Fixtures) -> list[Case]:
             ["audit", str(lab), "--ckpt", str(ck), "-o", str(o), "--frames", "0:1", "--steps", "2"],
             [lab, ck, o],
         )
-    for kind, o in _outputs(fx, "s.json", fx.audit):
+    for kind, o in _outputs(fx, "s.json", fx.audit) if fx.audit.exists() else ():
         add(
             "audit --summary",
             "--json",
@@ -713,7 +719,7 @@ def build_cases(fx: Fixtures) -> list[Case]:
             continue  # a folder is what it wants; it has no input
         add("synth-dataset", "OUTPUT_DIR", kind, ["synth-dataset", str(o), *ds], [o])
     add("synth-dataset", "OUTPUT_DIR", "file for folder", ["synth-dataset", str(raw), *ds], [raw])
-    for kind, o in _outputs(fx, "clean", fx.db):
+    for kind, o in _outputs(fx, "clean", fx.db) if fx.db.exists() else ():
         if kind == "folder for file":
             continue
         add(

@@ -10,7 +10,8 @@ fraction of a millisecond), which catches truncated, damaged or foreign data.
 from __future__ import annotations
 
 import struct
-import zlib
+
+from ._crc import crc32
 
 __all__ = ["check_encoded_image"]
 
@@ -54,7 +55,7 @@ def _check_png(b: bytes) -> tuple[int, int]:
         if end + 4 > len(b):
             raise ValueError(f"PNG data is truncated (in its {kind!r} chunk)")
         (crc,) = struct.unpack_from(">I", b, end)
-        if zlib.crc32(b[pos + 4 : end]) != crc:
+        if crc32(b[pos + 4 : end]) != crc:
             raise ValueError(
                 f"PNG data is damaged: the CRC of its {kind.decode(errors='replace')} chunk "
                 "does not match"

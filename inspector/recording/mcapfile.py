@@ -15,7 +15,6 @@ from __future__ import annotations
 import io
 import logging
 import struct
-import zlib
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -29,6 +28,8 @@ from mcap.records import Channel, ChunkIndex, Metadata, Schema
 from mcap.stream_reader import MAGIC_SIZE, StreamReader
 
 from inspector.errors import InputError, RecordingError, TruncatedRecordingError
+
+from ._crc import crc32
 
 __all__ = ["MCAP_MAGIC", "McapFile", "MessageLocations", "RawMessage"]
 
@@ -199,7 +200,7 @@ class McapFile:
         fh.seek(summary_start)
         data = fh.read(footer_at + _FOOTER.size - 4 - summary_start)
         fh.seek(0)
-        if zlib.crc32(data) != crc:
+        if crc32(data) != crc:
             raise RecordingError(
                 "the summary section (schemas, channels, chunk index) is corrupt: its CRC does "
                 "not match (the file was damaged after it was written); rebuild the index with "
@@ -360,7 +361,7 @@ class McapFile:
                 path=self.path,
                 topic=topic,
             )
-        if self.verify_crc and crc and zlib.crc32(data) != crc:
+        if self.verify_crc and crc and crc32(data) != crc:
             raise RecordingError(
                 f"chunk {ci} at byte {idx.chunk_start_offset} (holding {self._chunk_topics(ci)}) "
                 "is corrupt: its CRC does not match its data (the file was damaged after it was "
