@@ -255,6 +255,10 @@ def _predict(args: argparse.Namespace) -> int:
     if out.exists() and out.resolve() == args.recording.resolve():
         raise InputError("the predictions file would overwrite its sequence", path=out)
     check_output(out, inputs=[args.recording, args.ckpt])  # before loading the model
+    from inspector.recording import SequenceReader
+
+    with SequenceReader(args.recording) as rd:  # a bad recording is refused before torch loads
+        rd.num_frames  # noqa: B018 - pairs the image topics
     _threads(args)
     parts, _ = load_parts(args.ckpt)
     with tempfile.TemporaryDirectory() as tmp:
