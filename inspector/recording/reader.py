@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
-import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,35 +34,11 @@ from .imagecheck import check_encoded_image
 from .mcapfile import McapFile, MessageLocations, RawMessage
 from .metadata import decode_record
 from .records import FrameLabel, PredictionFrame
+from .validate import MAYBE_NONFINITE, nonfinite_field
 
 __all__ = ["Frame", "FrameNotFoundError", "SequenceReader", "TopicInfo"]
 
 log = logging.getLogger(__name__)
-
-
-# Python's json reads the non-standard tokens NaN / Infinity and numbers beyond float range (as
-# inf): a byte scan (fast, in C) finds the messages that may hold one; those are walked.
-_MAYBE_NONFINITE = re.compile(rb"NaN|Infinity|[eE][+]?0*[0-9]{3,}")
-
-
-def _nonfinite_field(obj: Any, where: str = "") -> tuple[str, str] | None:
-    """(dotted path, value) of the first NaN or infinity in a parsed JSON value, or None."""
-    if isinstance(obj, float):
-        if math.isfinite(obj):
-            return None
-        text = "NaN" if math.isnan(obj) else ("Infinity" if obj > 0 else "-Infinity")
-        return where or "(the message)", text
-    if isinstance(obj, dict):
-        for key, value in obj.items():
-            hit = _nonfinite_field(value, f"{where}.{key}" if where else str(key))
-            if hit is not None:
-                return hit
-    elif isinstance(obj, list):
-        for i, value in enumerate(obj):
-            hit = _nonfinite_field(value, f"{where}[{i}]")
-            if hit is not None:
-                return hit
-    return None
 
 
 class FrameNotFoundError(InputError, LookupError):
@@ -604,8 +578,8 @@ class SequenceReader:
                     path=self.path,
                     topic=topic,
                 ) from None
-            if _MAYBE_NONFINITE.search(data):
-                bad = _nonfinite_field(obj)
+            if MAYBE_NONFINITE.search(data):
+                bad = nonfinite_field(obj)
                 if bad is not None:
                     fi = obj.get("frame_index") if isinstance(obj, dict) else None
                     raise RecordingError(

@@ -1,4 +1,5 @@
-"""Checks of the values a writer is given: timestamps, mono8 images, rigid transforms.
+"""Checks of the values a writer is given (timestamps, mono8 images, rigid transforms) and of the
+JSON a reader is given (no NaN or infinity).
 
 Each raises `RecordingError` naming the file, topic and frame (or field), before anything is
 written, so bad input never reaches the file.
@@ -6,6 +7,8 @@ written, so bad input never reaches the file.
 
 from __future__ import annotations
 
+import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +18,7 @@ from numpy.typing import ArrayLike
 from inspector.errors import RecordingError
 from inspector.geometry.conventions import T_from_list
 
-__all__ = ["mono8", "rigid", "timestamp"]
+__all__ = ["MAYBE_NONFINITE", "mono8", "nonfinite_field", "rigid", "timestamp"]
 
 MAX_NS = 2**63 - 1
 
@@ -85,3 +88,28 @@ def rigid(path: Path, T: ArrayLike, topic: str, what: str, ts: int) -> np.ndarra
         return T_from_list(np.asarray(T, dtype=np.float64), name=what)
     except (ValueError, TypeError) as exc:
         raise RecordingError(f"at t={ts} ns: {exc}", path=path, topic=topic, field=what) from None
+
+
+# Python's json reads the non-standard tokens NaN / Infinity and numbers beyond float range (as
+# inf): a byte scan (fast, in C) finds the messages that may hold one; those are walked.
+MAYBE_NONFINITE = re.compile(rb"NaN|Infinity|[eE][+]?0*[0-9]{3,}")
+
+
+def nonfinite_field(obj: Any, where: str = "") -> tuple[str, str] | None:
+    """(dotted path, value) of the first NaN or infinity in a parsed JSON value, or None."""
+    if isinstance(obj, float):
+        if math.isfinite(obj):
+            return None
+        text = "NaN" if math.isnan(obj) else ("Infinity" if obj > 0 else "-Infinity")
+        return where or "(the message)", text
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            hit = nonfinite_field(value, f"{where}.{key}" if where else str(key))
+            if hit is not None:
+                return hit
+    elif isinstance(obj, list):
+        for i, value in enumerate(obj):
+            hit = nonfinite_field(value, f"{where}[{i}]")
+            if hit is not None:
+                return hit
+    return None
