@@ -26,9 +26,10 @@ The clip has no IMU, no hand-eye or tip capture and no marker positions: the res
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import logging
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ import numpy as np
 from inspector.errors import InputError
 from inspector.geometry.conventions import T_to_list
 from inspector.geometry.transforms import se3_inverse
+from inspector.outputs import check_output
 from inspector.recording import schema as s
 from inspector.recording.writer import SequenceWriter
 
@@ -47,7 +49,7 @@ from .cube import TIP_KEYPOINTS, cube_from_box
 from .glb import glb_bounding_box
 from .hot3d_clip import STREAMS, Hot3dClip, open_clip
 from .labels import Calibrations, compute_labels
-from .pipeline import LABELLING_META, write_label_streams
+from .pipeline import LABELLING_META, label_stream_writes
 
 __all__ = ["MODEL_FOLDERS", "Hot3dReport", "find_model", "import_hot3d_clip"]
 
@@ -163,24 +165,23 @@ def import_hot3d_clip(
         raise InputError("output folder does not exist", path=out.parent)
     with open_clip(clip_path, object_id=object_id) as clip:
         model = find_model(clip_path, clip.object_id, None if models is None else Path(models))
-        for src in (*clip.input_files(), model):
+        inputs = [*clip.input_files(), model]
+        for src in inputs:
             if _same_file(out, src):
                 raise InputError("the output would overwrite an input; choose another -o", path=out)
+        check_output(out, inputs=inputs)  # hard links, folders, read-only: before any work
         lo, hi = glb_bounding_box(model)
         cube = cube_from_box(lo, hi)
-        tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-        try:
-            counts = _write(clip, tmp, cube, model, image_format, float(min_visibility), progress)
-            os.replace(tmp, out)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        counts = _write(
+            clip, out, inputs, cube, model, image_format, float(min_visibility), progress
+        )
         return Hot3dReport(len(clip.frames), counts, model, (lo.tolist(), hi.tolist()), clip.device)
 
 
 def _write(
     clip: Hot3dClip,
-    tmp: Path,
+    out: Path,
+    inputs: list[Path],
     cube: np.ndarray,
     model: Path,
     image_format: str,
@@ -262,28 +263,62 @@ def _write(
         "object_model": model.name,
         "raw_file": clip.path.name,
     }
-    with SequenceWriter(
-        tmp, kind="labelled", rig=rig, metadata={s.META_SESSION: session}, image_format=image_format
-    ) as w:
+
+    def pairs() -> Iterator[tuple[int, int, Callable[[SequenceWriter], None]]]:
         for i, f in enumerate(frames):
-            w.write_images(i, f.timestamp_ns, *clip.images(f))
-            if progress is not None:
-                progress(i + 1, 2 * n)
-        for t, T in zip(frame_ns, T_world_device, strict=True):
-            w.write_pose(s.TOPIC_VICON_HEADSET, int(t), T, frame_id="vicon")
-        for t, T in zip(frame_ns[annotated], T_world_object, strict=True):
-            w.write_pose(s.TOPIC_VICON_CONTROLLER, int(t), T, frame_id="vicon")
+
+            def write(w: SequenceWriter, i: int = i, f: Any = f) -> None:
+                w.write_images(i, f.timestamp_ns, *clip.images(f))
+                if progress is not None:
+                    progress(i + 1, 2 * n)
+
+            yield int(f.timestamp_ns), 0, write
+
+    def poses(topic: str, times: np.ndarray, Ts: np.ndarray, order: int) -> Iterator[Any]:
+        for t, T in zip(times, Ts, strict=True):
+            yield (
+                int(t),
+                order,
+                lambda w, t=int(t), T=T: w.write_pose(topic, t, T, frame_id="vicon"),
+            )
+
+    def statuses() -> Iterator[Any]:
         for t, ok in status:
-            w.write_json(s.TOPIC_VICON_STATUS, t, {"subject": "controller", "tracked": ok})
+            msg = {"subject": "controller", "tracked": ok}
+            yield int(t), 3, lambda w, t=int(t), m=msg: w.write_json(s.TOPIC_VICON_STATUS, t, m)
 
-        def extra(i: int) -> dict[str, Any]:
-            v = vis[i]
-            return {"visibility": None if v is None else np.array([v[0], v[1]], dtype=float)}
+    def extra(i: int) -> dict[str, Any]:
+        v = vis[i]
+        return {"visibility": None if v is None else np.array([v[0], v[1]], dtype=float)}
 
-        def step(done: int, total: int) -> None:
-            if progress is not None:
-                progress(n + done, 2 * n)
+    def step(done: int, total: int) -> None:
+        if progress is not None:
+            progress(n + done, 2 * n)
 
-        write_label_streams(w, rig, labels, progress=step, cube_tip=cube, extra=extra)
+    label_writes = (
+        (t, 4, write)
+        for t, write in label_stream_writes(rig, labels, progress=step, cube_tip=cube, extra=extra)
+    )
+    streams = [
+        pairs(),
+        poses(s.TOPIC_VICON_HEADSET, frame_ns, T_world_device, 1),
+        poses(s.TOPIC_VICON_CONTROLLER, frame_ns[annotated], T_world_object, 2),
+        statuses(),
+        label_writes,
+    ]
+    # Every stream in time order, merged (a cut file keeps each up to about a second before the
+    # cut); written beside `out`, renamed when complete, never over an input.
+    with SequenceWriter(
+        out,
+        kind="labelled",
+        rig=rig,
+        metadata={s.META_SESSION: session},
+        image_format=image_format,
+        inputs=inputs,
+        keep_partial=False,
+        clean_stale=True,
+    ) as w:
+        for _, _, write in heapq.merge(*streams, key=lambda m: (m[0], m[1])):
+            write(w)
         w.add_metadata(LABELLING_META, labelling)
     return counts
