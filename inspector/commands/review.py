@@ -199,7 +199,7 @@ def _export(args: argparse.Namespace) -> int:
     from inspector.review.export import export
     from inspector.review.store import ReviewStore
 
-    with ReviewStore(args.db) as store:
+    with ReviewStore(args.db, read_only=True) as store:  # export only reads the database
         s = export(store, args.output)
     print(
         f"{s.manifest}: {s.frames_excluded} frames excluded ({s.items_decided} items decided, "

@@ -1,19 +1,20 @@
-"""Decisions of the review database: decide, undo, notes (a mixin of :class:`ReviewStore`).
+"""Decisions of the review database: decide, undo, notes (the ``decisions`` table).
 
 Append-only: a decision is never changed except for its note and, once undone, its
-``superseded_by`` pointer to the ``undo`` row that withdrew it.
+``superseded_by`` pointer to the ``undo`` row that withdrew it. ``request_id`` is unique, so a
+retried click can never record the same decision twice. A decision and the item status it
+settles commit in one transaction: concurrent deciders are serialised by SQLite's write lock
+plus a conditional update on ``items.version``, and the loser gets :class:`ConflictError`.
 """
 
 from __future__ import annotations
 
 import sqlite3
 import uuid
-from collections.abc import Callable
-from contextlib import AbstractContextManager
-from pathlib import Path
 
 from inspector.errors import ReviewError
 
+from .connection import StoreConnection
 from .records import (
     DECISION_COLUMNS,
     DECISION_FIELDS,
@@ -23,15 +24,14 @@ from .records import (
     Decision,
     _decision,
 )
+from .reviewers import check_reviewer_name
 
 
-class DecisionsMixin:
-    """Needs ``self._write()``, ``self._read()``, ``self.now_ns()`` and ``self.path``."""
+class DecisionLog:
+    """The ``decisions`` table of one connection (and the item status each decision settles)."""
 
-    path: Path
-    _write: Callable[[], AbstractContextManager[sqlite3.Connection]]
-    _read: Callable[..., list[tuple]]
-    now_ns: Callable[[], int]
+    def __init__(self, conn: StoreConnection) -> None:
+        self.conn = conn
 
     def decide(
         self,
@@ -58,29 +58,32 @@ class DecisionsMixin:
                 the whole stretch: the verdict covers the item.
 
         Raises:
+            ReviewError: no reviewer name (empty, too long, control characters), an unknown
+                verdict, a frame range outside the item, or the write failed (disk full).
             ConflictError: the item was closed, changed or is held by another reviewer, or this
                 reviewer already has a standing verdict on it.
         """
+        reviewer = check_reviewer_name(reviewer)
         if verdict not in VERDICTS:
             raise ReviewError(f"verdict {verdict!r} is not one of {', '.join(VERDICTS)}")
         if frames is not None and verdict != "invalid":
             raise ReviewError(f"only an invalid verdict takes a frame range, not {verdict!r}")
         request_id = request_id or uuid.uuid4().hex
-        with self._write() as db:
+        with self.conn.write() as db:
             prior = db.execute(
                 f"SELECT {DECISION_COLUMNS} FROM decisions WHERE request_id=?",
                 (request_id,),
             ).fetchone()
             if prior is not None:
                 return _decision(prior)
-            now = self.now_ns()
+            now = self.conn.now_ns()
             row = db.execute(
                 "SELECT status, version, claim_token, claim_expires_ns, claimed_by,"
                 " required_verdicts FROM items WHERE id=?",
                 (item_id,),
             ).fetchone()
             if row is None:
-                raise ReviewError(f"no item {item_id}", path=self.path)
+                raise ReviewError(f"no item {item_id}", path=self.conn.path)
             status, version, claim_token, claim_exp, claimed_by, required = row
             lo = hi = None
             if frames is not None:
@@ -91,20 +94,20 @@ class DecisionsMixin:
                 if not first <= lo <= hi <= last:
                     raise ReviewError(
                         f"frames {lo}-{hi} are not within item {item_id}'s frames {first}-{last}",
-                        path=self.path,
+                        path=self.conn.path,
                     )
                 if (lo, hi) == (first, last):
                     lo = hi = None  # the whole stretch
             if status != "open":
                 raise ConflictError(
-                    f"item {item_id} was already {status} by another reviewer", path=self.path
+                    f"item {item_id} was already {status} by another reviewer", path=self.conn.path
                 )
             if expected_version is not None and version != expected_version:
                 raise ConflictError(
-                    f"item {item_id} changed while you looked at it", path=self.path
+                    f"item {item_id} changed while you looked at it", path=self.conn.path
                 )
             if claim_token is not None and claim_token != token and (claim_exp or 0) >= now:
-                raise ConflictError(f"item {item_id} is held by {claimed_by}", path=self.path)
+                raise ConflictError(f"item {item_id} is held by {claimed_by}", path=self.conn.path)
             mine = db.execute(
                 "SELECT 1 FROM decisions WHERE item_id=? AND reviewer=? AND superseded_by IS NULL"
                 " AND verdict != 'undo'",
@@ -112,7 +115,8 @@ class DecisionsMixin:
             ).fetchone()
             if mine is not None:
                 raise ConflictError(
-                    f"you already have a verdict on item {item_id}; undo it first", path=self.path
+                    f"you already have a verdict on item {item_id}; undo it first",
+                    path=self.conn.path,
                 )
             cur = db.execute(
                 "INSERT INTO decisions (item_id, reviewer, verdict, note, decided_ns, request_id,"
@@ -158,7 +162,7 @@ class DecisionsMixin:
             (status, verdict, disputed, now, status, status, status, item_id, version),
         )
         if cur.rowcount != 1:  # unreachable under BEGIN IMMEDIATE; kept as the atomic guard
-            raise ConflictError(f"item {item_id} changed concurrently", path=self.path)
+            raise ConflictError(f"item {item_id} changed concurrently", path=self.conn.path)
 
     def undo_last(self, reviewer: str, *, request_id: str | None = None) -> Decision | None:
         """Withdraw this reviewer's latest standing decision; returns it (None if nothing to undo).
@@ -167,7 +171,7 @@ class DecisionsMixin:
         reopens if that decision had closed it.
         """
         request_id = request_id or uuid.uuid4().hex
-        with self._write() as db:
+        with self.conn.write() as db:
             done = db.execute(
                 "SELECT "
                 + ", ".join(f"d.{c}" for c in DECISION_FIELDS)
@@ -185,7 +189,7 @@ class DecisionsMixin:
             if row is None:
                 return None
             last = _decision(row)
-            now = self.now_ns()
+            now = self.conn.now_ns()
             cur = db.execute(
                 "INSERT INTO decisions (item_id, reviewer, verdict, note, decided_ns, request_id)"
                 " VALUES (?, ?, 'undo', '', ?, ?)",
@@ -201,7 +205,7 @@ class DecisionsMixin:
 
     def set_note(self, decision_id: int, reviewer: str, note: str) -> None:
         """Attach or change the note of one's own standing decision (not its verdict)."""
-        with self._write() as db:
+        with self.conn.write() as db:
             cur = db.execute(
                 "UPDATE decisions SET note=? WHERE id=? AND reviewer=? AND superseded_by IS NULL",
                 (note, decision_id, reviewer),
@@ -209,7 +213,7 @@ class DecisionsMixin:
             if cur.rowcount != 1:
                 raise ConflictError(
                     f"decision {decision_id} is not a standing decision of {reviewer}",
-                    path=self.path,
+                    path=self.conn.path,
                 )
 
     def decisions(
@@ -224,10 +228,10 @@ class DecisionsMixin:
         sql = f"SELECT {DECISION_COLUMNS} FROM decisions"
         if where:
             sql += " WHERE " + " AND ".join(where)
-        return [_decision(r) for r in self._read(sql + " ORDER BY id", params)]
+        return [_decision(r) for r in self.conn.read(sql + " ORDER BY id", params)]
 
     def last_decision(self, reviewer: str) -> Decision | None:
-        rows = self._read(
+        rows = self.conn.read(
             f"SELECT {DECISION_COLUMNS} FROM decisions WHERE reviewer=? AND superseded_by IS NULL"
             " AND verdict != 'undo' ORDER BY id DESC LIMIT 1",
             (reviewer,),

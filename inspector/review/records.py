@@ -1,4 +1,4 @@
-"""Schema and row types of the review database (see :mod:`inspector.review.store`)."""
+"""Row types of the review database (:mod:`inspector.review.store`; its tables: :mod:`.schema`)."""
 
 from __future__ import annotations
 
@@ -7,118 +7,10 @@ from dataclasses import dataclass
 
 from inspector.errors import ReviewError
 
-#: Version 2 added the predicted box, score and orientation to ``frame_scores``; version 3 the
-#: frame range of an ``invalid`` verdict that covers only part of a stretch (``decisions``
-#: ``frame_start`` / ``frame_end``). :data:`MIGRATIONS` upgrades older files in place.
-SCHEMA_VERSION = 3
-#: PRAGMA application_id of a review database ("HMDR").
-APPLICATION_ID = 0x484D4452
 VERDICTS = ("valid", "invalid", "unsure", "skip")
 #: Verdicts that count towards closing an item (skip only hides it from that reviewer).
 DECISIVE = ("valid", "invalid", "unsure")
 DEFAULT_LEASE_S = 120.0
-
-_SCHEMA = """
-CREATE TABLE recordings (
-    id INTEGER PRIMARY KEY,
-    sequence_id TEXT NOT NULL UNIQUE,
-    path TEXT NOT NULL,
-    size_bytes INTEGER,
-    num_frames INTEGER,
-    added_ns INTEGER NOT NULL
-);
-CREATE TABLE frames (
-    recording_id INTEGER NOT NULL REFERENCES recordings(id),
-    frame_index INTEGER NOT NULL,
-    timestamp_ns INTEGER NOT NULL,
-    PRIMARY KEY (recording_id, frame_index)
-) WITHOUT ROWID;
-CREATE TABLE models (
-    id INTEGER PRIMARY KEY,
-    name TEXT NOT NULL,
-    checkpoint_sha256 TEXT NOT NULL,
-    UNIQUE (name, checkpoint_sha256)
-);
-CREATE TABLE frame_scores (
-    recording_id INTEGER NOT NULL REFERENCES recordings(id),
-    model_id INTEGER NOT NULL REFERENCES models(id),
-    frame_index INTEGER NOT NULL,
-    err_mm REAL,
-    pred_x REAL, pred_y REAL, pred_z REAL,
-    score REAL,
-    box0_x0 REAL, box0_y0 REAL, box0_x1 REAL, box0_y1 REAL,
-    box1_x0 REAL, box1_y0 REAL, box1_x1 REAL, box1_y1 REAL,
-    q_w REAL, q_x REAL, q_y REAL, q_z REAL,
-    PRIMARY KEY (recording_id, model_id, frame_index)
-) WITHOUT ROWID;
-CREATE TABLE items (
-    id INTEGER PRIMARY KEY,
-    recording_id INTEGER NOT NULL REFERENCES recordings(id),
-    frame_start INTEGER NOT NULL,
-    frame_end INTEGER NOT NULL,
-    ts_start_ns INTEGER NOT NULL,
-    ts_end_ns INTEGER NOT NULL,
-    rules TEXT NOT NULL,
-    primary_rule TEXT NOT NULL,
-    error_mm REAL,
-    priority REAL NOT NULL,
-    model_id INTEGER REFERENCES models(id),
-    status TEXT NOT NULL DEFAULT 'open' CHECK (status IN ('open', 'decided', 'retired')),
-    verdict TEXT,
-    disputed INTEGER NOT NULL DEFAULT 0,
-    required_verdicts INTEGER NOT NULL DEFAULT 1,
-    claim_token TEXT,
-    claimed_by TEXT,
-    claim_expires_ns INTEGER,
-    version INTEGER NOT NULL DEFAULT 0,
-    created_ns INTEGER NOT NULL,
-    updated_ns INTEGER NOT NULL,
-    UNIQUE (recording_id, frame_start, frame_end)
-);
-CREATE INDEX items_queue ON items (status, priority DESC, id);
-CREATE INDEX items_queue_rule ON items (status, primary_rule, priority DESC, id);
-CREATE INDEX items_queue_recording ON items (recording_id, status, priority DESC, id);
-CREATE INDEX items_claim ON items (claim_token);
-CREATE TABLE decisions (
-    id INTEGER PRIMARY KEY,
-    item_id INTEGER NOT NULL REFERENCES items(id),
-    reviewer TEXT NOT NULL,
-    verdict TEXT NOT NULL CHECK (verdict IN ('valid', 'invalid', 'unsure', 'skip', 'undo')),
-    note TEXT NOT NULL DEFAULT '',
-    decided_ns INTEGER NOT NULL,
-    superseded_by INTEGER REFERENCES decisions(id),
-    request_id TEXT UNIQUE,
-    frame_start INTEGER,
-    frame_end INTEGER
-);
-CREATE INDEX decisions_item ON decisions (item_id, reviewer, superseded_by);
-CREATE INDEX decisions_reviewer ON decisions (reviewer, id);
-"""
-
-#: Columns added to ``frame_scores`` by version 2 (all nullable: rows scored before have none).
-_V2_SCORE_COLUMNS = (
-    "score",
-    "box0_x0",
-    "box0_y0",
-    "box0_x1",
-    "box0_y1",
-    "box1_x0",
-    "box1_y0",
-    "box1_x1",
-    "box1_y1",
-    "q_w",
-    "q_x",
-    "q_y",
-    "q_z",
-)
-#: from version -> the statements that bring a database of that version to the next one.
-MIGRATIONS: dict[int, tuple[str, ...]] = {
-    1: tuple(f"ALTER TABLE frame_scores ADD COLUMN {c} REAL" for c in _V2_SCORE_COLUMNS),
-    2: (
-        "ALTER TABLE decisions ADD COLUMN frame_start INTEGER",
-        "ALTER TABLE decisions ADD COLUMN frame_end INTEGER",
-    ),
-}
 
 #: The ``decisions`` columns in :class:`Decision`'s field order.
 DECISION_FIELDS = (

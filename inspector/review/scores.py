@@ -1,71 +1,29 @@
-"""Frames, models and per-frame scores of the review database (a mixin of :class:`ReviewStore`).
+"""Per-frame scores of the review database (the ``frame_scores`` table).
 
 ``frame_scores`` holds, per (recording, model, frame), the 3D tip error and the prediction:
 the 3D tip in cam0 and (schema version 2) the detection score, the box of each camera in the
 recording's pixels and the predicted orientation, so the review page can draw the prediction
-without running the model again.
+without running the model again; scoring is resumable because the frames a model has scored are
+known (:meth:`ScoreTable.scored_frames`).
 """
 
 from __future__ import annotations
 
 import math
-import sqlite3
-from collections.abc import Callable, Iterable, Sequence
-from contextlib import AbstractContextManager
-from pathlib import Path
+from collections.abc import Iterable, Sequence
 
-from inspector.errors import ReviewError
-
+from .connection import StoreConnection
 from .records import ScoreDetail
 
 
-class ScoresMixin:
-    """Needs ``self._write()``, ``self._read()`` and ``self.path``."""
+class ScoreTable:
+    """The ``frame_scores`` table of one connection."""
 
-    path: Path
-    _write: Callable[[], AbstractContextManager[sqlite3.Connection]]
-    _read: Callable[..., list[tuple]]
-
-    def put_frames(
-        self, recording_id: int, frame_index: Sequence[int], ts_ns: Sequence[int]
-    ) -> None:
-        with self._write() as db:
-            db.executemany(
-                "INSERT OR REPLACE INTO frames (recording_id, frame_index, timestamp_ns)"
-                " VALUES (?, ?, ?)",
-                [(recording_id, int(i), int(t)) for i, t in zip(frame_index, ts_ns, strict=True)],
-            )
-
-    def frames(self, recording_id: int) -> list[tuple[int, int]]:
-        """(frame_index, timestamp_ns) of every kept frame of a recording, in frame order."""
-        return [
-            (r[0], r[1])
-            for r in self._read(
-                "SELECT frame_index, timestamp_ns FROM frames WHERE recording_id=?"
-                " ORDER BY frame_index",
-                (recording_id,),
-            )
-        ]
-
-    def model_id(self, name: str, checkpoint_sha256: str) -> int:
-        with self._write() as db:
-            db.execute(
-                "INSERT OR IGNORE INTO models (name, checkpoint_sha256) VALUES (?, ?)",
-                (name, checkpoint_sha256),
-            )
-            return db.execute(
-                "SELECT id FROM models WHERE name=? AND checkpoint_sha256=?",
-                (name, checkpoint_sha256),
-            ).fetchone()[0]
-
-    def model(self, model_id: int) -> tuple[str, str]:
-        rows = self._read("SELECT name, checkpoint_sha256 FROM models WHERE id=?", (model_id,))
-        if not rows:
-            raise ReviewError(f"no model with id {model_id}", path=self.path)
-        return rows[0][0], rows[0][1]
+    def __init__(self, conn: StoreConnection) -> None:
+        self.conn = conn
 
     def scored_frames(self, recording_id: int, model_id: int) -> set[int]:
-        rows = self._read(
+        rows = self.conn.read(
             "SELECT frame_index FROM frame_scores WHERE recording_id=? AND model_id=?",
             (recording_id, model_id),
         )
@@ -112,7 +70,7 @@ class ScoresMixin:
                     *q_cols,
                 )
             )
-        with self._write() as db:
+        with self.conn.write() as db:
             db.executemany(
                 "INSERT OR REPLACE INTO frame_scores (recording_id, model_id, frame_index, err_mm,"
                 " pred_x, pred_y, pred_z, score, box0_x0, box0_y0, box0_x1, box0_y1, box1_x0,"
@@ -125,7 +83,7 @@ class ScoresMixin:
         self, recording_id: int, model_id: int, frame_index: int
     ) -> ScoreDetail | None:
         """The stored :class:`ScoreDetail` of one scored frame (None: that frame is not scored)."""
-        rows = self._read(
+        rows = self.conn.read(
             "SELECT score, box0_x0, box0_y0, box0_x1, box0_y1, box1_x0, box1_y0, box1_x1,"
             " box1_y1, q_w, q_x, q_y, q_z FROM frame_scores WHERE recording_id=? AND model_id=?"
             " AND frame_index=?",
@@ -145,7 +103,7 @@ class ScoresMixin:
     def scores(
         self, recording_id: int, model_id: int, frame_start: int = 0, frame_end: int = 2**62
     ) -> list[tuple[int, float | None, tuple[float, float, float] | None]]:
-        rows = self._read(
+        rows = self.conn.read(
             "SELECT frame_index, err_mm, pred_x, pred_y, pred_z FROM frame_scores WHERE"
             " recording_id=? AND model_id=? AND frame_index BETWEEN ? AND ? ORDER BY frame_index",
             (recording_id, model_id, frame_start, frame_end),

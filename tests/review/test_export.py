@@ -2,6 +2,10 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -132,3 +136,56 @@ def test_a_frame_range_is_checked(store: ReviewStore, tmp_path: Path) -> None:
     with pytest.raises(ReviewError, match="only an invalid verdict"):
         store.decide(item.id, "alice", "valid", frames=(1, 2))
     assert store.decisions() == [] and store.item(item.id).status == "open"
+
+
+def test_export_files_get_the_usual_permissions(store: ReviewStore, tmp_path: Path) -> None:
+    fill(store, tmp_path / "a.mcap", n_items=1)
+    old = os.umask(0o027)  # restored below: a reviewer's umask, not mkstemp's 0600
+    try:
+        summary = export(store, tmp_path / "cleaned")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(summary.manifest.stat().st_mode) == 0o640
+    assert {stat.S_IMODE(m.stat().st_mode) for m in summary.masks} == {0o640}
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "inspector.cli", *args], capture_output=True, text=True, timeout=60
+    )
+
+
+def test_export_reads_a_read_only_database(tmp_path: Path) -> None:
+    from .test_store import _make_read_only
+
+    db = tmp_path / "review.sqlite"
+    with ReviewStore(db, create=True) as s:
+        fill(s, tmp_path / "a.mcap", n_items=2)
+        it = s.claim_next("alice", "t")
+        s.decide(it.id, "alice", "invalid", token="t")
+    before = db.read_bytes()
+    undo = _make_read_only(db)
+    try:
+        r = _cli("export", "--db", str(db), "-o", str(tmp_path / "out"))
+    finally:
+        undo()
+    assert r.returncode == 0, r.stderr
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert len(manifest["exclude"]) == 3 and db.read_bytes() == before
+
+
+@pytest.mark.parametrize("command", ["export", "review"])
+def test_an_empty_or_foreign_db_is_refused_by_review_and_export(
+    tmp_path: Path, command: str
+) -> None:
+    empty = tmp_path / "empty.sqlite"
+    empty.touch()
+    text = tmp_path / "notes.txt"
+    text.write_text("my notes, not a database\n" * 50)
+    extra = ["-o", str(tmp_path / "out")] if command == "export" else ["--port", "0"]
+    for db, message in ((empty, "an empty file, not a review database"), (text, "not an SQLite")):
+        before = db.read_bytes()
+        r = _cli(command, "--db", str(db), *extra)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+        assert message in r.stderr and str(db) in r.stderr and "Traceback" not in r.stderr
+        assert db.read_bytes() == before  # no schema written into it

@@ -263,6 +263,7 @@ def test_version_1_database_is_migrated_in_place(tmp_path: Path) -> None:
     db.execute("INSERT INTO frame_scores VALUES (?, ?, 7, 41.5, 0.01, 0.02, 0.4)", (rec.id, mid))
     db.execute("ALTER TABLE decisions DROP COLUMN frame_start")  # added by version 3
     db.execute("ALTER TABLE decisions DROP COLUMN frame_end")
+    db.execute("DROP TABLE reviewer_names")  # added by version 4
     db.execute("PRAGMA user_version=1")
     db.execute("COMMIT")
     db.close()
@@ -275,11 +276,13 @@ def test_version_1_database_is_migrated_in_place(tmp_path: Path) -> None:
         s.put_scores(rec.id, mid, [(8, 5.0, (0.0, 0.0, 0.5), ScoreDetail(score=0.5))])
         assert s.score_detail(rec.id, mid, 8).score == 0.5
     db = sqlite3.connect(p)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
     cols = {r[1] for r in db.execute("PRAGMA table_info(frame_scores)")}
     assert {"score", "box0_x0", "box1_y1", "q_w", "q_z"} <= cols
     cols = {r[1] for r in db.execute("PRAGMA table_info(decisions)")}
     assert {"frame_start", "frame_end"} <= cols
+    cols = {r[1] for r in db.execute("PRAGMA table_info(reviewer_names)")}
+    assert cols == {"browser_id", "reviewer", "updated_ns"}
     db.close()
     ReviewStore(p).close()  # opening a current database again changes nothing
 
@@ -456,3 +459,88 @@ def test_invariants_under_random_sessions(tmp_path_factory: pytest.TempPathFacto
         all_d = s.decisions()
         undo_ids = [x.id for x in all_d if x.verdict == "undo"]
         assert sorted(x.superseded_by for x in all_d if x.superseded_by) == sorted(undo_ids)
+
+
+def test_empty_or_foreign_files_are_refused_unless_creating(tmp_path: Path) -> None:
+    empty = tmp_path / "empty.sqlite"
+    empty.touch()
+    with pytest.raises(ReviewError, match="an empty file, not a review database"):
+        ReviewStore(empty)
+    assert empty.stat().st_size == 0  # nothing written into it
+    with pytest.raises(ReviewError, match="an empty file"):
+        ReviewStore(empty, read_only=True)
+    ReviewStore(empty, create=True).close()  # `score` may create the store in it
+    assert ReviewStore(empty).progress()["remaining"] == 0
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        ("DROP TABLE decisions", "table 'decisions' is missing"),
+        ("DROP TABLE reviewer_names", "table 'reviewer_names' is missing"),
+        ("DROP INDEX items_queue", "items_queue missing"),
+        ("ALTER TABLE items DROP COLUMN claimed_by", "table 'items' lacks column(s) claimed_by"),
+    ],
+)
+def test_a_damaged_schema_is_refused(tmp_path: Path, damage: str, message: str) -> None:
+    p = tmp_path / "review.sqlite"
+    with ReviewStore(p, create=True) as s:
+        fill(s, tmp_path / "a.mcap", n_items=1)
+    raw = sqlite3.connect(p)
+    if "claimed_by" in damage:
+        raw.execute("DROP INDEX items_claim")  # SQLite drops no column an index uses...
+        raw.execute(damage)
+        raw.execute("CREATE INDEX items_claim ON items (claim_token)")  # ...so only it is gone
+    else:
+        raw.execute(damage)
+    raw.commit()
+    raw.close()
+    for read_only in (False, True):
+        with pytest.raises(ReviewError, match="damaged review database") as err:
+            ReviewStore(p, read_only=read_only)
+        assert message in str(err.value) and str(p) in str(err.value)
+
+
+def test_decide_on_a_full_disk_leaves_the_database_as_it_was(
+    store: ReviewStore, tmp_path: Path
+) -> None:
+    fill(store, tmp_path / "a.mcap", n_items=2)
+    item = store.claim_next("alice", "t")
+    before = store.progress()
+    # The fault: SQLite may not grow the file by a single page (SQLITE_FULL, as on a full disk).
+    db = store.conn._db
+    pages = db.execute("PRAGMA page_count").fetchone()[0]
+    db.execute(f"PRAGMA max_page_count={pages}")
+    with pytest.raises(ReviewError, match="disk full") as err:
+        store.decide(item.id, "alice", "invalid", note="x" * 50_000, token="t")
+    assert str(store.path) in str(err.value) and "rollback" not in str(err.value)
+    assert store.decisions() == [] and store.progress() == before
+    assert store.item(item.id).status == "open" and store.item(item.id).claimed_by == "alice"
+    assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    db.execute(f"PRAGMA max_page_count={2**30}")  # space again: the same click now saves
+    d = store.decide(item.id, "alice", "invalid", note="x" * 50_000, token="t")
+    assert [x.id for x in store.decisions()] == [d.id]
+
+
+def test_read_only_open_reads_and_refuses_writes(tmp_path: Path) -> None:
+    p = tmp_path / "review.sqlite"
+    with ReviewStore(p, create=True) as s:
+        fill(s, tmp_path / "a.mcap", n_items=2)
+    undo = _make_read_only(p)
+    try:
+        with ReviewStore(p, read_only=True) as s:
+            assert s.progress()["remaining"] == 2 and len(s.frames(s.recordings()[0].id)) == 60
+            with pytest.raises(ReviewError, match="opened read-only"):
+                s.claim_next("alice", "t")
+    finally:
+        undo()
+
+
+def test_a_decision_needs_a_reviewer_name(store: ReviewStore, tmp_path: Path) -> None:
+    fill(store, tmp_path / "a.mcap", n_items=1)
+    item = store.claim_next("alice", "t")
+    for name in ("", "   ", "x" * 81, "a\nb"):
+        with pytest.raises(ReviewError, match="reviewer name"):
+            store.decide(item.id, name, "valid", token="t")
+    assert store.decisions() == []
+    assert store.decide(item.id, " alice ", "valid", token="t").reviewer == "alice"
