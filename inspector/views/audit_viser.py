@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from .audit_rerun import colorize, legend_image
+from .safe_text import escape, escape_cell
 
 __all__ = ["AuditLayerData", "AuditViserPanel", "blend_heatmap"]
 
@@ -122,10 +123,11 @@ class AuditViserPanel:
         targets = data.targets or ["score"]
         with gui.add_folder("Integrated gradients"):
             m = data.meta
+            # The metadata and the records come from the audit file: escaped (safe_text).
             gui.add_markdown(
-                f"`{m.get('checkpoint', '?')}` · baseline {m.get('baseline', '?')} · "
-                f"{m.get('steps', '?')} steps · dilation {m.get('dilate_px', '?')} px · "
-                f"{len(data.records)} frames audited"
+                f"{escape(m.get('checkpoint', '?'))} · baseline {escape(m.get('baseline', '?'))}"
+                f" · {escape(m.get('steps', '?'))} steps · dilation "
+                f"{escape(m.get('dilate_px', '?'))} px · {len(data.records)} frames audited"
             )
             self.g_show = gui.add_checkbox("heatmap", True)
             self.g_target = gui.add_dropdown("target", tuple(targets), initial_value=targets[0])
@@ -211,9 +213,9 @@ class AuditViserPanel:
             self.g_frame_md.content = f"frame {frame_index}: not audited"
             return
         lines = [
-            f"**frame {frame_index}** · anchor {rec['anchor']['index']} "
-            f"(p = {rec['anchor']['score']:.3f}) · "
-            f"{rec.get('num_visible_markers', 0)} visible markers",
+            f"**frame {frame_index}** · anchor {escape(rec['anchor']['index'])} "
+            f"(p = {float(rec['anchor']['score']):.3f}) · "
+            f"{escape(rec.get('num_visible_markers', 0))} visible markers",
             "",
             "| target | share | completeness |",
             "|---|---|---|",
@@ -221,11 +223,15 @@ class AuditViserPanel:
         for t in rec["targets"]:
             s = t["share"]["all"]
             c = t["completeness"]
-            sv = f"{s['value']:.2f}" if s["value"] is not None else f"– ({s['reason']})"
+            sv = (
+                f"{float(s['value']):.2f}"
+                if s["value"] is not None
+                else f"– ({escape_cell(s.get('reason'))})"
+            )
             ok = "ok" if c["ok"] else "off"
             rel = c["relative_error"]
             rel_s = "–" if rel is None else f"{100 * rel:.1f}%"
-            lines.append(f"| {t['name']} | {sv} | {rel_s} {ok} |")
+            lines.append(f"| {escape_cell(t['name'])} | {sv} | {rel_s} {ok} |")
         self.g_frame_md.content = "\n".join(lines)
 
     def overlay(self, cam: int, frame_index: int, image: np.ndarray) -> np.ndarray:

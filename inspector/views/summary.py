@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .scene import FrameScene
@@ -74,12 +75,18 @@ class ErrorSummary:
             s.orient.add(m.orient_err_deg)
             s.stereo.add(m.stereo_disagreement_mm)
 
-    def markdown(self) -> str:
-        """The summary as Markdown tables."""
+    def markdown(self, *, cell: Callable[[object], str] = str) -> str:
+        """The summary as Markdown tables.
+
+        Args:
+            cell: how a name from a file (a label state, a model name) is written into a cell;
+                web pages pass ``inspector.views.safe_text.escape_cell`` (viser renders HTML
+                inside Markdown), the terminal keeps ``str``.
+        """
         total = sum(self.states.values())
         lines = ["### Cleaning", "", "| state | frames | share |", "|---|---|---|"]
         for state, n in sorted(self.states.items(), key=lambda kv: -kv[1]):
-            lines.append(f"| {state} | {n} | {100.0 * n / max(total, 1):.1f} % |")
+            lines.append(f"| {cell(state)} | {n} | {100.0 * n / max(total, 1):.1f} % |")
         if self.sources:
             lines += [
                 "",
@@ -91,8 +98,8 @@ class ErrorSummary:
             ]
             for name, s in self.sources.items():
                 lines.append(
-                    f"| {name} | {s.frames} | {s.detected} | {s.uv0.mae:.2f} | {s.uv0.rmse:.2f} "
-                    f"| {s.xyz.mae:.1f} | {s.xyz.rmse:.1f} | {s.orient.mae:.1f} "
+                    f"| {cell(name)} | {s.frames} | {s.detected} | {s.uv0.mae:.2f} "
+                    f"| {s.uv0.rmse:.2f} | {s.xyz.mae:.1f} | {s.xyz.rmse:.1f} | {s.orient.mae:.1f} "
                     f"| {s.stereo.mae:.1f} | {s.flagged} |"
                 )
         return "\n".join(lines)

@@ -21,20 +21,19 @@ from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-import viser
 
-from inspector.errors import InputError
 from inspector.geometry.conventions import viser_from_T
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import se3_apply
 
 from .draw import DrawLayers, draw_camera
 from .inputs import FrameInput, PredictionSource, SequenceInfo
-from .net import check_port_free
 from .overlays import HAND_CUBE_CORNERS_TIP, HAND_CUBE_EDGES
+from .safe_text import escape, escape_cell
 from .scene import FrameScene, build_frame_scene, predicted_tip
 from .style import ERROR_COLOR, GT_STYLE, prediction_style
 from .summary import ErrorSummary
+from .web_guard import serve_viser
 
 if TYPE_CHECKING:
     from .audit_viser import AuditLayerData
@@ -115,21 +114,17 @@ class ViserApp:
         audit: AuditLayerData | None = None,
         audit_threshold: float = 3.0,
     ) -> None:
-        check_port_free(host, port, what="--port")
         self.source = source
         self.rig = source.rig
         self.sources: Sequence[PredictionSource] = list(source.sources)
         self.styles = [prediction_style(i, s.name) for i, s in enumerate(self.sources)]
         self.num_frames = source.num_frames
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
-        if port and self.server.get_port() != port:
-            got = self.server.get_port()
-            self.server.stop()
-            raise InputError(
-                f"port {port} on {host} is in use (viser would use {got})", field="port"
-            )
+        # Bound before viser starts (a taken port is an InputError, never another port); every
+        # request's Host and every websocket's Origin are checked (web_guard).
+        self.served = serve_viser(host, port, title="hmd-inspector serve")
+        self.server = self.served.server
         self.host = host
-        self.port = self.server.get_port()
+        self.port = self.served.port
         self.fps = fps
         self.current = -1
         self.last_scene: FrameScene | None = None
@@ -273,7 +268,7 @@ class ViserApp:
         gui = self.server.gui
         info = self.source.info()
         gui.configure_theme(control_width="large")
-        gui.add_markdown(f"**{info.path}** — {info.num_frames} frames")
+        gui.add_markdown(f"**{escape(info.path)}** — {info.num_frames} frames")
         with gui.add_folder("Timeline"):
             self.g_slider = gui.add_slider(
                 "frame", min=0, max=max(self.num_frames - 1, 0), step=1, initial_value=0
@@ -317,11 +312,12 @@ class ViserApp:
             h.on_update(lambda _: self.request(self.current, force=True))
 
     def _sequence_markdown(self, info: SequenceInfo) -> str:
-        lines = [f"- sequence id: `{info.sequence_id}`"]
+        # Everything here but the camera numbers comes from the files: escaped (safe_text).
+        lines = [f"- sequence id: {escape(info.sequence_id)}"]
         for k, v in info.session.items():
-            lines.append(f"- {k}: {v}")
+            lines.append(f"- {escape(k)}: {escape(v)}")
         for s in self.sources:
-            lines.append(f"- predictions: **{s.name}** ({s.variant})")
+            lines.append(f"- predictions: **{escape(s.name)}** ({escape(s.variant)})")
         cam = self.rig.cam0
         lines.append(
             f"- cam0: fx {cam.fx:.1f}, cx {cam.cx:.1f}, cy {cam.cy:.1f}, "
@@ -331,7 +327,7 @@ class ViserApp:
         return "\n".join(lines)
 
     def _summary_markdown(self) -> str:
-        return self.summary.markdown()
+        return self.summary.markdown(cell=escape_cell)
 
     # ------------------------------------------------------------------------------------
     # Playback
@@ -475,12 +471,12 @@ class ViserApp:
     def _frame_markdown(self, scene: FrameScene) -> str:
         lines = [
             f"**frame {scene.index} / {self.num_frames - 1}** — t = "
-            f"{scene.timestamp_ns / 1e9:.3f} s — label: `{scene.state}`"
+            f"{scene.timestamp_ns / 1e9:.3f} s — label: {escape(scene.state)}"
         ]
         for p in scene.predictions:
             m = p.metrics
             lines.append(
-                f"- {p.source.name}: score {m.score:.2f}, uv err {m.uv_err_px[0]:.1f} px, "
+                f"- {escape(p.source.name)}: score {m.score:.2f}, uv err {m.uv_err_px[0]:.1f} px, "
                 f"xyz err {m.xyz_err_mm:.1f} mm, stereo dz {m.stereo_disagreement_mm:.1f} mm"
                 + (" — **flagged > 3 cm**" if m.flagged else "")
             )
@@ -496,7 +492,7 @@ class ViserApp:
             self._cond.notify_all()
         self._worker.join(timeout=5)
         self._player.join(timeout=5)
-        self.server.stop()
+        self.served.stop()
 
     def __enter__(self) -> ViserApp:
         return self
