@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
+import sys
 from pathlib import Path
 
 from inspector.errors import InputError
 
 log = logging.getLogger(__name__)
+
+#: Environment variable holding the review token when no --token-file is given.
+TOKEN_ENV = "INSPECTOR_REVIEW_TOKEN"
 
 
 def configure(name: str, parser: argparse.ArgumentParser) -> None:
@@ -45,17 +50,24 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "--host",
             default="127.0.0.1",
-            help="address to listen on (default loopback; any other address needs --token)",
+            help="address to listen on (default loopback; any other address needs a token: "
+            f"--token-file or {TOKEN_ENV})",
         )
         parser.add_argument(
-            "--token",
+            "--token-file",
+            type=Path,
             default=None,
-            help="shared token reviewers must give (URL ?token=T or the prompt)",
+            metavar="FILE",
+            help="file holding the shared token reviewers must give (else the environment "
+            f"variable {TOKEN_ENV}); needed beyond loopback",
         )
+        # Refused with a message: a token on the command line is visible to every user in `ps`.
+        parser.add_argument("--token", default=None, help=argparse.SUPPRESS)
         parser.add_argument(
             "--reviewer",
             default=None,
-            help="default reviewer name of each tab (default: the login name)",
+            help="reviewer name of a tab whose browser has chosen none yet (default: the page "
+            "asks each reviewer for a name; a browser remembers the name it chose)",
         )
         parser.add_argument(
             "--lease-s",
@@ -170,17 +182,32 @@ def _review(args: argparse.Namespace) -> int:
                     found += 1
         print(f"re-pointed {found} of {len(known)} recordings; decisions unchanged")
         return 0
+    token = _review_token(args)
     app = ReviewApp(
         args.db,
         host=args.host,
         port=args.port,
-        token=args.token,
+        token=token,
         reviewer=args.reviewer,
         lease_s=args.lease_s,
     )
     app.start()
     wait_port(app)
-    print(f"review server: {app.url}  (Ctrl-C to stop)", flush=True)
+    if token is None:
+        print(f"review server: {app.url}  (Ctrl-C to stop)", flush=True)
+    elif sys.stdout.isatty():
+        # Once, to the terminal only: the URL with the token logs the reviewer in.
+        print(
+            f"review server: {app.login_url()}  (Ctrl-C to stop; this URL holds the token: give "
+            "it to reviewers only)",
+            flush=True,
+        )
+    else:
+        print(
+            f"review server: {app.url}  (Ctrl-C to stop; reviewers type the token on the page "
+            "or append ?token=...; it is not printed where stdout is not a terminal)",
+            flush=True,
+        )
 
     def on_sigterm(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt  # leave through the same path as Ctrl-C: claims released
@@ -193,6 +220,33 @@ def _review(args: argparse.Namespace) -> int:
     finally:
         app.stop()
     return 0
+
+
+def _review_token(args: argparse.Namespace) -> str | None:
+    """The shared token: ``--token-file``, else ``$INSPECTOR_REVIEW_TOKEN``, else None."""
+    if args.token is not None:
+        raise InputError(
+            "--token puts the token on the command line, where `ps` shows it to every user; "
+            f"put it in a file given with --token-file, or in {TOKEN_ENV}",
+            field="token",
+        )
+    if args.token_file is not None:
+        path = args.token_file
+        try:
+            token = path.read_text(encoding="utf-8").strip()
+        except FileNotFoundError:
+            raise InputError("no such token file", path=path, field="token-file") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"cannot read the token file ({exc})", path=path) from None
+        if not token or "\n" in token:
+            raise InputError(
+                "the token file must hold one non-empty line", path=path, field="token-file"
+            )
+        if path.stat().st_mode & 0o077:
+            log.warning("%s: the token file is readable by other users (chmod 600 it)", path)
+        return token
+    token = os.environ.get(TOKEN_ENV, "").strip()
+    return token or None
 
 
 def _export(args: argparse.Namespace) -> int:

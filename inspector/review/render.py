@@ -24,6 +24,7 @@ from inspector.views.overlays import (
     box_strip,
     hand_cube_overlay,
 )
+from inspector.views.safe_text import escape
 from inspector.views.style import ERROR_COLOR, GT_STYLE, prediction_style
 
 if TYPE_CHECKING:
@@ -178,11 +179,11 @@ def legend_markdown(
         orientation_source: ``"predicted"``, ``"ground truth"`` or ``""`` (no predicted cube).
         score: the top detection's class probability, or None when not stored.
         has_box: (cam0, cam1) whether a predicted box is stored for that camera.
-        model: the model's name.
+        model: the model's name (from the database: escaped here).
     """
     lines = [
         f"**ground truth** `{_hex(GT)}` green: cube, box, tip (dot)",
-        f"**prediction** ({model}) `{_hex(PRED)}` orange: cube, box, tip (cross)",
+        f"**prediction** ({escape(model)}) `{_hex(PRED)}` orange: cube, box, tip (cross)",
         f"**error** `{_hex(ERR)}` red: GT tip to predicted tip",
     ]
     notes = []

@@ -21,7 +21,7 @@ from inspector.review.store import ReviewStore
 from inspector.views.style import GT_STYLE
 
 from .recordings import write_audit, write_labelled
-from .ui import FAULTS, build_db, click_and_ack, current_item, text_input
+from .ui import FAULTS, build_db, click_and_ack, current_item, drag_range_thumb, text_input
 
 pytestmark = pytest.mark.browser
 
@@ -129,15 +129,7 @@ def test_invalid_on_part_of_a_stretch(app: ReviewApp, db: Path, browser) -> None
     assert item.frame_end > item.frame_start  # the planted faults are all stretches
     page.get_by_text("Invalid frames", exact=True).wait_for(timeout=10000)
     # Drag the range's upper thumb (viser's multi-slider) one frame down, as a reviewer would.
-    thumbs = page.locator(".multi-slider-thumb")
-    a, b = thumbs.nth(0).bounding_box(), thumbs.nth(1).bounding_box()
-    step_px = (b["x"] - a["x"]) / (item.frame_end - item.frame_start)
-    x, y = b["x"] + b["width"] / 2, b["y"] + b["height"] / 2
-    page.mouse.move(x, y)
-    page.mouse.down()
-    page.mouse.move(x - step_px, y, steps=8)
-    page.mouse.up()
-    time.sleep(0.5)  # the range reaches the server
+    drag_range_thumb(page, 1, -1, item.frame_end - item.frame_start)
     _, decided = click_and_ack(page, "Invalid")
     assert decided == first
     page.get_by_text(
@@ -307,11 +299,15 @@ def test_token_gate_beyond_loopback(db: Path, browser) -> None:
         current_item(page)
         assert "token" not in page.url  # redirected: the token is not left in the address bar
         page.close()
-        # a websocket without the cookie is refused by the gate
+        # a websocket without the cookie is refused by the gate (from the page's own origin too)
         import websockets.sync.client as wsc
 
         with pytest.raises(Exception, match="401"):
-            wsc.connect(f"ws://127.0.0.1:{a.bound_port}/", subprotocols=["viser-v1.1.1"])
+            wsc.connect(
+                f"ws://127.0.0.1:{a.bound_port}/",
+                subprotocols=["viser-v1.1.1"],
+                origin=f"http://127.0.0.1:{a.bound_port}",
+            )
     finally:
         a.stop()
     gc.collect()  # a connection the gate leaked would warn here, in this test

@@ -57,3 +57,31 @@ def click_and_ack(page, button: str, timeout_ms: float = 15000) -> tuple[int, in
     )
     m = SAVED.search(page.get_by_text(SAVED).first.inner_text())
     return int(m.group(1)), int(m.group(2))
+
+
+def drag_range_thumb(page, index: int, delta: int, span: int) -> None:
+    """Drag thumb ``index`` of the "Invalid frames" range by ``delta`` steps (negative: left).
+
+    ``span``: steps between the two thumbs now. The press lands on the track a third of a step
+    inside the thumb (the panel's scrollbar appears over the right edge on hover, over a thumb
+    at the end of the range; a press on the track takes the nearest thumb). Waits for the
+    slider to take the press before moving, and for the thumb to have moved after: on a loaded
+    machine React attaches the drag listeners a moment after the press.
+    """
+    thumbs = page.locator(".multi-slider-thumb")
+    a, b = thumbs.nth(0).bounding_box(), thumbs.nth(1).bounding_box()
+    step_px = (b["x"] - a["x"]) / span
+    box = thumbs.nth(index).bounding_box()
+    inward = step_px / 3 if index == 0 else -step_px / 3
+    x, y = box["x"] + box["width"] / 2 + inward, box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.locator(".multi-slider-thumb.active").wait_for(timeout=10000)
+    page.mouse.move(x - inward + delta * step_px, y, steps=8)
+    page.mouse.up()
+    page.wait_for_function(
+        "([i, x0]) => { const t = document.querySelectorAll('.multi-slider-thumb')[i];"
+        " return Math.abs(t.getBoundingClientRect().x - x0) > 1; }",
+        arg=[index, box["x"]],
+        timeout=10000,
+    )
