@@ -15,6 +15,8 @@ predicts a cam1 tip, else the predicted 3D tip projected into both cameras), the
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
@@ -29,12 +31,27 @@ from inspector.geometry.transforms import q_wxyz_from_R, se3_inverse
 from .scoring import PredictionBatch
 
 
+@contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """torch's intra-op thread count set to ``n`` inside, the caller's restored after."""
+    if n is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 class CheckpointPredictor:
     """A trained checkpoint, bound to one recording's rig with :meth:`bind`.
 
     Args:
         ckpt: checkpoint file written by ``inspector train``.
-        threads: torch intra-op threads (None leaves torch's default).
+        threads: torch intra-op threads while this predictor runs (None: torch's setting). The
+            process-wide setting is restored after each call, so the caller's is never changed.
 
     Raises:
         ModelError: unreadable checkpoint, or a variant that does not predict a 3D tip.
@@ -54,8 +71,7 @@ class CheckpointPredictor:
         self.name = str(payload.get("variant", self.parts.config.variant))
         self.checkpoint_sha256 = file_sha256(self.path)
         self.model = self.parts.model.eval()
-        if threads:
-            torch.set_num_threads(int(threads))
+        self.threads = int(threads) if threads else None
         self._cams_input: list | None = None
         self._rig: StereoRig | None = None
 
@@ -108,9 +124,10 @@ class CheckpointPredictor:
 
         if self._cams_input is None or self._rig is None:
             raise ModelError("bind(rig) the predictor to a recording's rig first", path=self.path)
-        with torch.inference_mode():
+        with torch.inference_mode(), _torch_threads(self.threads):
             out = self.model(x)
-        self.parts.postprocess.detections_per_img = 1
+        # Detections come sorted by score (NMS order): the first is the top one. The shared
+        # post-processor is not changed to keep only one.
         dets = self.parts.postprocess(out, self.parts.model.anchors)
         res = PredictionBatch.tips_only(np.full((len(dets), 3), np.nan))
         for b, det in enumerate(dets):

@@ -134,3 +134,27 @@ def test_bad_input_is_one_line(tmp_path: Path, recording: Path) -> None:
         str(tmp_path / "r.sqlite"),
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "bad.pt" in r.stderr
+
+
+def test_the_predictor_leaves_torch_threads_as_it_found_them(ckpt: Path, recording: Path) -> None:
+    import torch
+
+    before = torch.get_num_threads()
+    want = 1 if before != 1 else 2
+    pred = CheckpointPredictor(ckpt, threads=want)
+    assert torch.get_num_threads() == before  # constructing changes nothing
+    src = RecordingSource(recording)
+    try:
+        seen = []
+        real = pred.model.forward
+
+        def spy(x):  # the count the network runs with
+            seen.append(torch.get_num_threads())
+            return real(x)
+
+        pred.model.forward = spy
+        pred.bind(src.rig)(src.images([0, 1]))
+    finally:
+        src.close()
+    assert seen == [want] and torch.get_num_threads() == before
+    assert pred.parts.postprocess.detections_per_img == 5  # the shared post-processor untouched
