@@ -16,7 +16,8 @@ reviewer(s) whose verdicts decided it (comma-separated under double review) and 
 the time of the last of those verdicts. Frames judged valid or unsure and frames
 still open stay in the training set.
 
-``OUT/<sequence_id>/masks/mask_review_pass.csv`` follows HOT3D's mask files
+``OUT/<sequence_id>/masks/mask_review_pass.csv`` (:func:`sequence_folder`: the id where it is a
+plain file name, else a slug and hash of it) follows HOT3D's mask files
 (``hot3d/data_loaders/loader_masks.py``): header ``timestamp[ns],stream_id,mask``, one row per
 frame and camera stream, ``mask`` is ``True`` when the frame passes (keep it) and ``False`` when a
 reviewer judged its label invalid, like HOT3D's ``mask_qa_pass.csv``. Stream ids are those of the
@@ -30,9 +31,11 @@ manifest goes last, so a reader sees either the previous export or the complete 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import os
+import re
 import secrets
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -85,6 +88,22 @@ def _atomic_write(path: Path, data: bytes) -> None:
         os.fsync(dir_fd)  # the rename itself survives a crash
     finally:
         os.close(dir_fd)
+
+
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
+
+
+def sequence_folder(sequence_id: str) -> str:
+    """The folder name of a sequence's masks under the export directory.
+
+    The sequence id itself where it is a plain name; an id from a file may hold anything
+    (``../..``, ``/``, markup), so any other id becomes a slug of it plus a hash, never a path
+    that leaves the export directory. The manifest's ``mask`` field gives the folder used.
+    """
+    if _SAFE_NAME.match(sequence_id) and ".." not in sequence_id:
+        return sequence_id
+    slug = re.sub(r"[^A-Za-z0-9._-]+", "_", sequence_id).strip("._-")[:40] or "sequence"
+    return f"{slug}-{hashlib.sha256(sequence_id.encode()).hexdigest()[:12]}"
 
 
 def excluded_frames(store: ReviewStore) -> list[dict]:
@@ -165,7 +184,7 @@ def export(store: ReviewStore, out_dir: str | Path) -> ExportSummary:
                 n_bad += not keep
                 for sid in STREAM_IDS:
                     w.writerow([ts, sid, "True" if keep else "False"])
-            path = out_dir / rec.sequence_id / "masks" / MASK_NAME
+            path = out_dir / sequence_folder(rec.sequence_id) / "masks" / MASK_NAME
             _atomic_write(path, buf.getvalue().encode())
             masks.append(path)
             sequences.append(
