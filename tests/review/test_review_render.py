@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 from pathlib import Path
 
 import numpy as np
@@ -126,7 +127,9 @@ def test_stored_prediction_is_drawn_on_both_images(tmp_path: Path) -> None:
         # tip cross cross it here and there); without the prediction nothing there is orange
         assert _near(over, render.PRED, _edge_points(box)) >= 0.75
         assert _near(plain, render.PRED, _edge_points(box)) == 0.0
-    assert "ground-truth orientation" in legend and "blob-detector" in legend
+    # the model's name comes from the database: escaped (shown as "blob-detector")
+    assert "ground-truth orientation" in legend and "blob&#45;detector" in legend
+    assert "blob-detector" in html.unescape(legend)
     assert "detection score 1.00" in legend and "no predicted box" not in legend
     no_box = render.legend_markdown(
         orientation_source="", score=None, has_box=[True, False], model="m"
