@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from inspector.errors import InspectorError
+from inspector.recording.records import FrameLabel
 from inspector.views.safe_text import escape
 
 from . import render
@@ -119,13 +120,15 @@ class ItemDisplay:
             current=window.index(frame),
             flagged=[item.frame_start <= f <= item.frame_end for f in window],
         )
-        heat = None if label is None else self.heatmaps.heatmap(Path(item.path), _ts(label))
+        heat = None if label is None else self.heatmaps.heatmap(Path(item.path), label.timestamp_ns)
         if heat is not None:
             g.heat.image = render.heatmap_overlay(img0, heat)
         g.heat.visible = heat is not None
         self._scene(src, item, frame, label, window)
 
-    def _scene(self, src: Any, item: Item, frame: int, label: Any, window: list[int]) -> None:
+    def _scene(
+        self, src: Any, item: Item, frame: int, label: FrameLabel | None, window: list[int]
+    ) -> None:
         if label is None:
             self.scene.hide()
             return
@@ -142,10 +145,10 @@ class ItemDisplay:
         for f in window:
             lab = src.label(f)
             if lab is not None:
-                trajectory.append(render.T_cam_tip(lab, 0, None)[:3, 3])
+                trajectory.append(lab.tip_cam0)
         self.scene.update(
             item_id=item.id,
-            T_cam0_tip=render.T_cam_tip(label, 0, None),
+            T_cam0_tip=label.T_cam0_tip,
             trajectory=trajectory,
             pred_tip_cam0_m=pred,
             T_pred=T_pred,
@@ -156,7 +159,3 @@ class ItemDisplay:
             return None
         rows = self.store.scores(item.recording_id, item.model_id, frame, frame)
         return None if not rows or rows[0][2] is None else np.asarray(rows[0][2], np.float64)
-
-
-def _ts(label: Any) -> int:
-    return int(label["timestamp_ns"])

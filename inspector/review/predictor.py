@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from inspector.errors import ModelError
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import q_wxyz_from_R, se3_inverse
+from inspector.geometry.transforms import q_wxyz_from_R, se3_apply
 
 from .scoring import PredictionBatch
 
@@ -100,8 +100,7 @@ class CheckpointPredictor:
         xyz = lifted["tip_cam0_xyz"]
         if xyz is None or not np.isfinite(xyz).all():
             return None
-        T10 = se3_inverse(self._rig.T_cam0_cam1)
-        p1 = T10[:3, :3] @ np.asarray(xyz, np.float64) + T10[:3, 3]
+        p1 = se3_apply(self._rig.T_cam1_cam0, np.asarray(xyz, np.float64)[None])[0]
         uv0, ok0 = self._rig.cam0.project(np.asarray(xyz, np.float64)[None])
         uv1, ok1 = self._rig.cam1.project(p1[None])
         return uv1[0] - uv0[0] if ok0[0] and ok1[0] else None

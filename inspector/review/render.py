@@ -9,7 +9,7 @@ module only rasterises it onto the images for the review page. Colours follow
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import cv2
@@ -17,7 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import R_from_q_wxyz, se3_inverse
+from inspector.geometry.transforms import R_from_q_wxyz, se3_apply
+from inspector.recording.records import FrameLabel
 from inspector.views.overlays import (
     HAND_CUBE_CORNERS_TIP,
     HAND_CUBE_EDGES,
@@ -47,20 +48,10 @@ def _pts(a: NDArray) -> NDArray[np.int32]:
     return np.round(np.asarray(a, dtype=np.float64)).astype(np.int32).reshape(-1, 1, 2)
 
 
-def T_cam_tip(label: Mapping[str, Any], cam: int, rig: StereoRig | None) -> NDArray[np.float64]:
-    """(4, 4) label pose of the tip in camera ``cam`` (cam1 through the rig's extrinsics)."""
-    T = np.asarray(label["T_cam0_tip"], dtype=np.float64).reshape(4, 4)
-    if cam == 0:
-        return T
-    if rig is None:
-        raise ValueError("cam1 overlays need the rig")
-    return se3_inverse(rig.T_cam0_cam1) @ T
-
-
 def pred_T_cam0_tip(
     pred_tip_cam0_m: Sequence[float] | None,
     pred_q_cam0_tip_wxyz: Sequence[float] | None,
-    label: Mapping[str, Any] | None,
+    label: FrameLabel | None,
 ) -> tuple[NDArray[np.float64] | None, str]:
     """(4, 4) pose to draw the predicted hand cube at, and where its orientation comes from.
 
@@ -76,7 +67,7 @@ def pred_T_cam0_tip(
         T[:3, :3] = R_from_q_wxyz(np.asarray(pred_q_cam0_tip_wxyz, dtype=np.float64))
         return T, "predicted"
     if label is not None:
-        T[:3, :3] = np.asarray(label["T_cam0_tip"], dtype=np.float64).reshape(4, 4)[:3, :3]
+        T[:3, :3] = label.T_cam0_tip[:3, :3]
         return T, "ground truth"
     return None, ""
 
@@ -95,7 +86,7 @@ def draw_overlays(
     image: NDArray[np.uint8],
     cam: int,
     *,
-    label: Mapping[str, Any] | None,
+    label: FrameLabel | None,
     pred_tip_cam0_m: Sequence[float] | None,
     rig: StereoRig | None,
     pred_box_xyxy: Sequence[float] | None = None,
@@ -112,7 +103,7 @@ def draw_overlays(
 
     Args:
         cam: 0 or 1, which camera ``image`` is.
-        label: the frame's ``hmd.FrameLabel`` (None: no ground truth drawn).
+        label: the frame's label (None: no ground truth drawn).
         pred_tip_cam0_m: (3,) predicted tip in cam0, metres.
         pred_box_xyxy: (4,) predicted box in this camera, recording pixels.
         pred_q_cam0_tip_wxyz: (4,) predicted orientation in cam0, or None.
@@ -124,35 +115,36 @@ def draw_overlays(
     camera = None if rig is None else (rig.cam0 if cam == 0 else rig.cam1)
     gt_uv = None
     if label is not None:
-        cams = label.get("cams") or []
-        if camera is not None:
-            cube = hand_cube_overlay(camera, T_cam_tip(label, cam, rig))
+        c = label.cam(cam)
+        if camera is not None and rig is not None:
+            cube = hand_cube_overlay(camera, label.T_cam_tip(cam, rig.T_cam1_cam0))
             for strip in cube.strips:
                 cv2.polylines(out, [_pts(strip)], False, GT, thickness, cv2.LINE_AA)
-        if len(cams) > cam:
-            c = cams[cam]
-            if c.get("box_xyxy") is not None:
-                cv2.polylines(
-                    out, [_pts(box_strip(c["box_xyxy"]))], True, GT, thickness, cv2.LINE_AA
-                )
-            if c.get("tip_in_image", True) and c.get("tip_uv") is not None:
-                gt_uv = np.asarray(c["tip_uv"], dtype=np.float64)
-        if gt_uv is None and camera is not None:
-            uv, ok = camera.project(T_cam_tip(label, cam, rig)[:3, 3][None])
+        if c is not None:
+            if c.box_xyxy is not None:
+                cv2.polylines(out, [_pts(box_strip(c.box_xyxy))], True, GT, thickness, cv2.LINE_AA)
+            if c.tip_in_image and c.has_tip:
+                gt_uv = c.tip_uv
+        if gt_uv is None and camera is not None and rig is not None:
+            uv, ok = camera.project(label.T_cam_tip(cam, rig.T_cam1_cam0)[:3, 3][None])
             gt_uv = uv[0] if ok[0] else None
     T_pred, _ = pred_T_cam0_tip(pred_tip_cam0_m, pred_q_cam0_tip_wxyz, label)
-    if T_pred is not None and camera is not None:
-        T_pred_cam = T_pred if cam == 0 else se3_inverse(rig.T_cam0_cam1) @ T_pred
+    if T_pred is not None and camera is not None and rig is not None:
+        T_pred_cam = T_pred if cam == 0 else rig.T_cam1_cam0 @ T_pred
         for strip in hand_cube_overlay(camera, T_pred_cam).strips:
             cv2.polylines(out, [_pts(strip)], False, PRED, thickness, cv2.LINE_AA)
     if pred_box_xyxy is not None and np.isfinite(np.asarray(pred_box_xyxy, float)).all():
         cv2.polylines(out, [_pts(box_strip(pred_box_xyxy))], True, PRED, thickness, cv2.LINE_AA)
     pred_uv = None
-    if pred_tip_cam0_m is not None and camera is not None and np.isfinite(pred_tip_cam0_m).all():
+    if (
+        pred_tip_cam0_m is not None
+        and camera is not None
+        and rig is not None
+        and np.isfinite(pred_tip_cam0_m).all()
+    ):
         p = np.asarray(pred_tip_cam0_m, dtype=np.float64)
         if cam == 1:
-            T10 = se3_inverse(rig.T_cam0_cam1)
-            p = T10[:3, :3] @ p + T10[:3, 3]
+            p = se3_apply(rig.T_cam1_cam0, p[None])[0]
         uv, ok = camera.project(p[None])
         pred_uv = uv[0] if ok[0] else None
     if gt_uv is not None and pred_uv is not None:
@@ -208,7 +200,7 @@ def _hex(color: Sequence[int]) -> str:
 
 
 def crop_box(
-    label: Mapping[str, Any] | None,
+    label: FrameLabel | None,
     cam: int,
     shape: tuple[int, int],
     *,
@@ -218,15 +210,14 @@ def crop_box(
     """Square crop (x0, y0, x1, y1) around the labelled hand box (or tip), inside the image."""
     h, w = shape
     cx, cy, size = w / 2, h / 2, float(min(h, w)) / 2
-    if label is not None:
-        cams = label.get("cams") or []
-        if len(cams) > cam and cams[cam].get("box_xyxy") is not None:
-            x0, y0, x1, y1 = (float(v) for v in cams[cam]["box_xyxy"])
-            cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-            size = max(x1 - x0, y1 - y0) * (1 + margin)
-        elif len(cams) > cam and cams[cam].get("tip_uv") is not None:
-            cx, cy = (float(v) for v in cams[cam]["tip_uv"])
-            size = 160.0
+    c = None if label is None else label.cam(cam)
+    if c is not None and c.box_xyxy is not None:
+        x0, y0, x1, y1 = (float(v) for v in c.box_xyxy)
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        size = max(x1 - x0, y1 - y0) * (1 + margin)
+    elif c is not None and c.has_tip:
+        cx, cy = (float(v) for v in c.tip_uv)
+        size = 160.0
     size = int(np.clip(size, min_size, min(h, w)))
     x0 = int(np.clip(round(cx - size / 2), 0, w - size))
     y0 = int(np.clip(round(cy - size / 2), 0, h - size))

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from inspector.errors import RecordingError
+from inspector.recording.records import FrameLabel
 
 from .rules import RuleConfig, evaluate
 from .store import ReviewStore, ScoreDetail
@@ -133,7 +134,7 @@ class LabelArrays:
 
 
 def label_arrays(
-    labels: Sequence[dict[str, Any]],
+    labels: Sequence[FrameLabel],
     *,
     triangulate: Callable[[NDArray, NDArray], NDArray] | None = None,
     path: str | Path | None = None,
@@ -141,10 +142,10 @@ def label_arrays(
     """Arrays of the kept frames from ``/labels`` messages (see recordings/README.md).
 
     Args:
-        labels: ``hmd.FrameLabel`` dicts in frame order.
+        labels: the ``/labels`` records in frame order (validated by ``FrameLabel.from_json``).
         triangulate: ``rig.triangulate(uv0 (N,2), uv1 (N,2)) -> (N,3)`` metres in cam0.
     """
-    kept = [lab for lab in labels if lab.get("kept", True)]
+    kept = [lab for lab in labels if lab.kept]
     n = len(kept)
     fi = np.empty(n, np.int64)
     ts = np.empty(n, np.int64)
@@ -153,24 +154,15 @@ def label_arrays(
     uv0 = np.full((n, 2), np.nan)
     uv1 = np.full((n, 2), np.nan)
     for k, lab in enumerate(kept):
-        try:
-            fi[k] = int(lab["frame_index"])
-            ts[k] = int(lab["timestamp_ns"])
-            T_cam0_tip = np.asarray(lab["T_cam0_tip"], dtype=np.float64).reshape(4, 4)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise RecordingError(
-                f"label is missing or has a malformed field ({exc!r}); expected an hmd.FrameLabel",
-                path=path,
-                topic="/labels",
-                frame=lab.get("frame_index") if isinstance(lab, dict) else None,
-            ) from exc
-        tip[k] = T_cam0_tip[:3, 3]
-        if lab.get("T_vicon_cam0") is not None:
-            Tvt[k] = np.asarray(lab["T_vicon_cam0"], dtype=np.float64).reshape(4, 4) @ T_cam0_tip
-        cams = lab.get("cams") or []
-        if len(cams) >= 2 and cams[0].get("tip_in_image") and cams[1].get("tip_in_image"):
-            uv0[k] = cams[0]["tip_uv"]
-            uv1[k] = cams[1]["tip_uv"]
+        fi[k] = lab.frame_index
+        ts[k] = lab.timestamp_ns
+        tip[k] = lab.tip_cam0
+        if lab.T_vicon_cam0 is not None:
+            Tvt[k] = lab.T_vicon_cam0 @ lab.T_cam0_tip
+        c0, c1 = lab.cam(0), lab.cam(1)
+        if c0 is not None and c1 is not None and c0.tip_in_image and c1.tip_in_image:
+            uv0[k] = c0.tip_uv
+            uv1[k] = c1.tip_uv
     tri = np.full((n, 3), np.nan)
     ok = np.isfinite(uv0).all(1) & np.isfinite(uv1).all(1)
     if triangulate is not None and ok.any():
@@ -186,8 +178,8 @@ class ScoringSource(Protocol):
     path: Path
     sequence_id: str
 
-    def labels(self) -> list[dict[str, Any]]:
-        """Every ``/labels`` message, in frame order."""
+    def labels(self) -> list[FrameLabel]:
+        """Every ``/labels`` record, in frame order."""
         ...
 
     def images(self, frame_indices: Sequence[int]) -> NDArray[np.uint8]:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +16,7 @@ from numpy.typing import NDArray
 from inspector.errors import RecordingError
 from inspector.geometry.rig import StereoRig
 from inspector.recording import SequenceReader
+from inspector.recording.records import FrameLabel
 
 LABELS_TOPIC = "/labels"
 
@@ -39,24 +39,23 @@ class RecordingSource:
                 path=self.path,
                 topic=LABELS_TOPIC,
             )
-        self._labels: list[dict[str, Any]] | None = None
-        self._by_frame: dict[int, dict[str, Any]] | None = None
+        self._labels: list[FrameLabel] | None = None
+        self._by_frame: dict[int, FrameLabel] | None = None
         self._lock = threading.Lock()
 
     @property
     def rig(self) -> StereoRig:
         return self.reader.rig
 
-    def labels(self) -> list[dict[str, Any]]:
+    def labels(self) -> list[FrameLabel]:
+        """Every ``/labels`` record in frame order, validated (RecordingError names a bad one)."""
         with self._lock:
             if self._labels is None:
-                self._labels = [obj for _ts, obj in self.reader.json_messages(LABELS_TOPIC)]
-                self._by_frame = {
-                    int(lab["frame_index"]): lab for lab in self._labels if "frame_index" in lab
-                }
+                self._labels = list(self.reader.labels())
+                self._by_frame = {lab.frame_index: lab for lab in self._labels}
             return self._labels
 
-    def label(self, frame_index: int) -> dict[str, Any] | None:
+    def label(self, frame_index: int) -> FrameLabel | None:
         self.labels()
         assert self._by_frame is not None
         return self._by_frame.get(int(frame_index))

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from inspector.geometry.rig import default_rig
+from inspector.recording.records import FrameLabel
 from inspector.review import render
 from inspector.review.scoring import score_recording
 from inspector.review.sources import RecordingSource
@@ -42,14 +43,18 @@ def _edge_points(box, n: int = 40) -> np.ndarray:
     )
 
 
-def _label(rig, i: int = 3) -> dict:
+def _label(rig, i: int = 3) -> FrameLabel:
     T = tip_pose(i)
-    return {
-        "frame_index": i,
-        "timestamp_ns": 0,
-        "T_cam0_tip": T.ravel().tolist(),
-        "cams": [cam_label(rig, T, 0), cam_label(rig, T, 1)],
-    }
+    return FrameLabel.from_json(
+        {
+            "frame_index": i,
+            "timestamp_ns": 0,
+            "kept": True,
+            "reasons": [],
+            "T_cam0_tip": T.ravel().tolist(),
+            "cams": [cam_label(rig, T, 0), cam_label(rig, T, 1)],
+        }
+    )
 
 
 @pytest.mark.parametrize("cam", [0, 1])
@@ -57,8 +62,8 @@ def test_predicted_box_cube_and_tip_are_drawn(cam: int) -> None:
     rig = default_rig()
     label = _label(rig)
     img = np.full((rig.cam0.height, rig.cam0.width), 30, np.uint8)
-    pred = np.asarray(label["T_cam0_tip"]).reshape(4, 4)[:3, 3] + [0.06, 0.0, 0.0]
-    gt_box = label["cams"][cam]["box_xyxy"]
+    pred = label.tip_cam0 + [0.06, 0.0, 0.0]
+    gt_box = label.cams[cam].box_xyxy
     box = (gt_box[0] + 150.0, gt_box[1] + 20.0, gt_box[2] + 150.0, gt_box[3] + 20.0)
     args = dict(label=label, pred_tip_cam0_m=pred, rig=rig)
     with_box = render.draw_overlays(img, cam, pred_box_xyxy=box, **args)
@@ -73,14 +78,14 @@ def test_predicted_box_cube_and_tip_are_drawn(cam: int) -> None:
     assert pred_px > 200 and (np.abs(no_pred.astype(int) - render.PRED).max(-1) < 50).sum() == 0
     T, source = render.pred_T_cam0_tip(pred, None, label)
     assert source == "ground truth"
-    assert np.allclose(T[:3, :3], np.asarray(label["T_cam0_tip"]).reshape(4, 4)[:3, :3])
+    assert np.allclose(T[:3, :3], label.T_cam0_tip[:3, :3])
     assert np.allclose(T[:3, 3], pred)
 
 
 def test_predicted_orientation_is_used_when_the_variant_has_one() -> None:
     rig = default_rig()
     label = _label(rig)
-    pred = np.asarray(label["T_cam0_tip"]).reshape(4, 4)[:3, 3]
+    pred = label.tip_cam0
     q = (np.cos(np.pi / 8), 0.0, 0.0, np.sin(np.pi / 8))  # 45 degrees about z
     T, source = render.pred_T_cam0_tip(pred, q, label)
     assert source == "predicted"

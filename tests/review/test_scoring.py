@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from inspector.errors import RecordingError
+from inspector.recording.records import FrameLabel
 from inspector.review.scoring import (
     PredictionBatch,
     TipPredictor,
@@ -19,7 +20,8 @@ from inspector.review.store import ReviewStore, ScoreDetail
 FRAME_NS = 33_333_333
 
 
-def make_labels(n: int, *, drop: tuple[int, ...] = ()) -> list[dict]:
+def label_dicts(n: int, *, drop: tuple[int, ...] = ()) -> list[dict]:
+    """``/labels`` messages as the writer puts them (no camera sees the tip)."""
     out = []
     for i in range(n):
         T = np.eye(4)
@@ -32,10 +34,14 @@ def make_labels(n: int, *, drop: tuple[int, ...] = ()) -> list[dict]:
                 "reasons": [] if i not in drop else ["vicon_lost"],
                 "T_cam0_tip": T.ravel().tolist(),
                 "T_vicon_cam0": np.eye(4).ravel().tolist(),
-                "cams": [],
+                "cams": [{"tip_uv": None, "tip_z": None}, {"tip_uv": None, "tip_z": None}],
             }
         )
     return out
+
+
+def make_labels(n: int, *, drop: tuple[int, ...] = ()) -> list[FrameLabel]:
+    return [FrameLabel.from_json(d) for d in label_dicts(n, drop=drop)]
 
 
 class ArraySource:
@@ -48,7 +54,7 @@ class ArraySource:
         self.decoded: list[int] = []
         path.write_bytes(b"in-memory recording")
 
-    def labels(self) -> list[dict]:
+    def labels(self) -> list[FrameLabel]:
         return self._labels
 
     def images(self, frame_indices):
@@ -66,11 +72,11 @@ class OffsetModel:
 
     name = "offset-model"
 
-    def __init__(self, labels: list[dict], bad: dict[int, float], sha: str = "a" * 64) -> None:
+    def __init__(
+        self, labels: list[FrameLabel], bad: dict[int, float], sha: str = "a" * 64
+    ) -> None:
         self.checkpoint_sha256 = sha
-        self.tip = {
-            lab["frame_index"]: np.reshape(lab["T_cam0_tip"], (4, 4))[:3, 3] for lab in labels
-        }
+        self.tip = {lab.frame_index: lab.tip_cam0 for lab in labels}
         self.bad = bad
         self.calls = 0
 
@@ -145,10 +151,13 @@ def test_rescore_with_new_model_keeps_decisions(tmp_path: Path) -> None:
 
 
 def test_bad_labels_are_named(tmp_path: Path) -> None:
-    labels = make_labels(3)
+    labels = label_dicts(3)
     del labels[1]["T_cam0_tip"]
     with pytest.raises(RecordingError, match=r"topic /labels, frame 1.*T_cam0_tip"):
-        label_arrays(labels, path=tmp_path / "x.mcap")
+        [FrameLabel.from_json(d, path=tmp_path / "x.mcap") for d in labels]
+    good = make_labels(3)
+    with pytest.raises(RecordingError, match="increasing frame order"):
+        label_arrays([good[1], good[0], good[2]], path=tmp_path / "x.mcap")
 
 
 class BoxModel(OffsetModel):
