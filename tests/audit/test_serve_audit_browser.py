@@ -77,3 +77,73 @@ def test_serve_missing_audit_file(audit_fixture, tmp_path: Path, capsys) -> None
     missing = tmp_path / "nope.audit-x.mcap"
     assert main(["serve", str(audit_fixture.seq), "--audit", str(missing), "--port", "0"]) == 2
     assert f"{missing}: no such file" in capsys.readouterr().err
+
+
+def _hostile_copy(src: Path, dst: Path) -> None:
+    """``src`` rewritten with markup in its metadata, target names and share reasons."""
+    from inspector.audit.io import (
+        AUDIT_FRAME_SCHEMA,
+        AUDIT_MAPS_SCHEMA,
+        META_AUDIT,
+        TOPIC_AUDIT_FRAME,
+        TOPIC_AUDIT_MAPS,
+    )
+    from inspector.recording import SequenceReader, SequenceWriter
+
+    def evil(tag: str) -> str:
+        return (
+            f"{tag}` <iframe srcdoc=\"<script>parent.__pwned='{tag}'</script>\"></iframe> "
+            f"<img src=x onerror=\"window.__pwned='{tag}'\"> <style>button{{display:none}}</style>"
+        )
+
+    rename = {}
+    with SequenceReader(src) as r:
+        meta = dict(r.metadata)
+        audit = dict(meta[META_AUDIT])
+        audit["checkpoint"] = evil("CKPT")
+        audit["baseline"] = evil("BASE")
+        rename = {t: evil(f"TARGET{k}") for k, t in enumerate(audit.get("targets", []))}
+        audit["targets"] = [rename[t] for t in audit.get("targets", [])]
+        with SequenceWriter(
+            dst, kind="audit", sequence_id=r.sequence_id, metadata={META_AUDIT: audit}
+        ) as w:
+            for ts, obj in r.json_messages(TOPIC_AUDIT_FRAME):
+                for k, t in enumerate(obj["targets"]):
+                    t["name"] = rename.get(t["name"], t["name"])
+                    if k == 0:
+                        t["share"]["all"] = {"value": None, "reason": evil("REASON")}
+                w.write_json(TOPIC_AUDIT_FRAME, ts, obj, schema=AUDIT_FRAME_SCHEMA)
+            for ts, obj in r.json_messages(TOPIC_AUDIT_MAPS):
+                for e in obj["maps"]:
+                    e["target"] = rename.get(e["target"], e["target"])
+                w.write_json(TOPIC_AUDIT_MAPS, ts, obj, schema=AUDIT_MAPS_SCHEMA)
+
+
+@pytest.mark.browser
+def test_audit_panel_shows_file_strings_as_text(
+    audit_fixture, audit_file, tmp_path: Path, browser, inspector_server
+) -> None:  # noqa: ANN001
+    hostile = tmp_path / "seq.audit-evil.mcap"
+    _hostile_copy(audit_file, hostile)
+    server = inspector_server(
+        ["serve", str(audit_fixture.seq), "--audit", str(hostile), "--port", str(free_port())]
+    )
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 1400})
+        page.goto(server.url)
+        page.get_by_text(re.compile(r"frame 0 / 3")).first.wait_for(timeout=30_000)
+        page.get_by_text(re.compile(r"CKPT` <iframe srcdoc=.*BASE` <iframe")).first.wait_for()
+        slider = page.locator("[role=slider]").first
+        slider.focus()
+        slider.press("ArrowRight")  # frame 1 is audited: its table of targets and shares
+        page.get_by_text(re.compile(r"frame 1 · anchor \d+")).first.wait_for(timeout=20_000)
+        assert page.locator("td", has_text="TARGET0` <iframe").count() == 1
+        assert page.locator("td", has_text="REASON` <iframe").count() == 1
+        assert page.get_by_text(re.compile(r"TARGET1` <iframe")).count() >= 1  # dropdown, plot
+        assert page.evaluate("() => window.__pwned === undefined")
+        assert page.locator("iframe").count() == 0
+        assert page.url.rstrip("/") == server.url.rstrip("/")
+        assert page.get_by_role("button", name="play ▶").is_visible()
+        page.close()
+    finally:
+        assert server.stop() == 0

@@ -88,3 +88,114 @@ def test_serve_missing_prediction_file(
     missing = tmp_path / "nope.pred.mcap"
     assert main(["serve", str(synthetic_sequence.path), "--pred", str(missing), "--port", "0"]) == 2
     assert f"{missing}: no such file" in capsys.readouterr().err
+
+
+def _payload(tag: str) -> str:
+    """Markup that, rendered as HTML, runs a script, navigates, or hides the page's buttons."""
+    return (
+        f"{tag}` <iframe srcdoc=\"<script>parent.__pwned='{tag}'</script>\"></iframe> "
+        f"<img src=x onerror=\"window.__pwned='{tag}'\"> "
+        '<meta http-equiv="refresh" content="0;url=about:blank"> '
+        "<style>button{display:none !important}</style> `**x**"
+    )
+
+
+def _hostile_sequence(folder: Path) -> tuple[Path, Path]:
+    """A labelled sequence and its predictions with markup in every string serve shows."""
+    from inspector.geometry.rig import default_rig
+    from inspector.recording import SequenceWriter
+
+    from .conftest import FRAME_NS, T0_NS, label_record, prediction_record, render
+
+    rig = default_rig()
+    name = "s <img src=x onerror=window.__pwned=1> <style>button{display:none} .mcap"
+    path = folder / name
+    session = {_payload("KEY")[:60]: _payload("VALUE"), "user": _payload("USER")}
+    seq_id = _payload("SEQ")
+    with SequenceWriter(
+        path, kind="labelled", rig=rig, metadata={"session": session}, sequence_id=seq_id
+    ) as w:
+        for i in range(4):
+            ts = T0_NS + i * FRAME_NS
+            w.write_images(i, ts, render(i, rig, 0), render(i, rig, 1))
+            w.write_json("/labels", ts, label_record(i, rig, kept=True, reasons=[]))
+    pred = folder / "s.pred-x.mcap"
+    meta = {
+        "prediction": {
+            "sequence_id": seq_id,
+            "model": _payload("MODEL"),
+            "variant": _payload("VARIANT"),
+            "checkpoint_sha256": "0" * 64,
+        }
+    }
+    rng = np.random.default_rng(0)
+    with SequenceWriter(pred, kind="predictions", metadata=meta, sequence_id=seq_id) as w:
+        for i in range(4):
+            w.write_json("/pred/frame", T0_NS + i * FRAME_NS, prediction_record(i, rig, rng))
+    return path, pred
+
+
+@pytest.mark.browser
+def test_serve_shows_file_strings_as_text(tmp_path: Path, browser, inspector_server) -> None:  # noqa: ANN001
+    path, pred = _hostile_sequence(tmp_path)
+    server = inspector_server(["serve", str(path), "--pred", str(pred), "--port", str(free_port())])
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 1000})
+        page.goto(server.url)
+        page.get_by_text(re.compile(r"frame 0 / 3")).first.wait_for(timeout=30_000)
+        # the file name, the model title (frame text), then the metadata in "Sequence"
+        page.get_by_text(re.compile(r"<img src=x onerror=window.__pwned=1>")).first.wait_for()
+        page.get_by_text(re.compile(r"MODEL` <iframe srcdoc=.*: score")).first.wait_for()
+        page.get_by_text("Sequence", exact=True).click()
+        for tag in ("SEQ", "VALUE", "USER", "VARIANT"):
+            page.get_by_text(re.compile(tag + r"` <iframe srcdoc=")).first.wait_for()
+        assert page.locator("td", has_text="MODEL` <iframe").count() >= 1  # error summary
+        assert page.evaluate("() => window.__pwned === undefined")
+        assert page.url.rstrip("/") == server.url.rstrip("/")
+        assert page.locator("iframe").count() == 0
+        for name in ("play ▶", "step ▶", "◀ step"):
+            assert page.get_by_role("button", name=name).is_visible()
+        page.close()
+    finally:
+        assert server.stop() == 0
+
+
+def test_serve_checks_host_and_origin(synthetic_sequence: SyntheticSequence) -> None:
+    import http.client
+
+    import websockets.sync.client as wsc
+
+    from inspector.recording import SequenceReader
+    from inspector.views.source import SequenceSource
+    from inspector.views.viser_app import ViserApp
+
+    with (
+        SequenceReader(synthetic_sequence.path) as reader,
+        ViserApp(SequenceSource(reader), port=0) as app,
+    ):
+        port = app.port
+
+        def get(path: str, host: str) -> http.client.HTTPResponse:
+            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            conn.request("GET", path, headers={"Host": host})
+            r = conn.getresponse()
+            r.read()
+            conn.close()
+            return r
+
+        ok = get("/", f"127.0.0.1:{port}")
+        assert ok.status == 200 and ok.getheader("X-Frame-Options") == "DENY"
+        assert ok.getheader("Server") is None
+        assert get("/", f"rebound.example:{port}").status == 403
+        assert get("/" + "a" * 5000, f"127.0.0.1:{port}").status == 414
+        with pytest.raises(Exception, match="403"):
+            wsc.connect(
+                f"ws://127.0.0.1:{port}/",
+                subprotocols=["viser-v1.1.1"],
+                origin="http://evil.example",
+            )
+        wsc.connect(
+            f"ws://127.0.0.1:{port}/",
+            subprotocols=["viser-v1.1.1"],
+            origin=f"http://127.0.0.1:{port}",
+        ).close()
