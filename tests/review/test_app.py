@@ -416,3 +416,32 @@ def test_cli_refuses_a_newer_database(tmp_path: Path) -> None:
     assert out.returncode == 2
     assert out.stderr.count("\n") == 1 and "schema version 99 is newer" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_stepping_frames_updates_the_scene_and_reads_audits_once(
+    app: ReviewApp, db: Path, browser
+) -> None:
+    with ReviewStore(db) as s:
+        rec = s.recordings()[0]
+        write_audit(Path(rec.path), dict(s.frames(rec.id)), rec.sequence_id)
+    page = new_page(browser, app.url)
+    current_item(page)
+    page.get_by_text("integrated gradients (audit)", exact=True).wait_for(timeout=15000)
+    (tab,) = app._tabs.values()
+    nodes = dict(tab.client.scene._handle_from_node_name)
+    made = {n: nodes[n] for n in ("/gt_tip", "/gt_cube", "/pred_tip", "/error", "/gt_trajectory")}
+    slider = page.locator("[role=slider]").last  # the Frame slider
+    start = tab.frame
+    slider.focus()
+    for _ in range(4):
+        slider.press("ArrowLeft")
+    deadline = time.monotonic() + 15
+    while tab.frame != start - 4 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert tab.frame == start - 4
+    # the same nodes, updated in place: none added, none made again
+    assert {n: tab.client.scene._handle_from_node_name.get(n) for n in made} == made
+    assert set(tab.client.scene._handle_from_node_name) == set(nodes)
+    # one audit file, opened once for every frame drawn
+    assert app.heatmaps.files_opened == 1
+    page.close()
