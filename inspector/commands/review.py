@@ -8,8 +8,12 @@ import os
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from inspector.errors import InputError
+
+if TYPE_CHECKING:
+    from inspector.review.app import ReviewApp
 
 log = logging.getLogger(__name__)
 
@@ -191,8 +195,25 @@ def _review(args: argparse.Namespace) -> int:
         reviewer=args.reviewer,
         lease_s=args.lease_s,
     )
+
+    def on_sigterm(_signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt  # leave through the same path as Ctrl-C: claims released
+
+    signal.signal(signal.SIGTERM, on_sigterm)
     app.start()
-    wait_port(app)
+    try:  # from here on, Ctrl-C or SIGTERM at any moment stops the server cleanly
+        wait_port(app)
+        _print_url(app, token)
+        app.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()
+    return 0
+
+
+def _print_url(app: ReviewApp, token: str | None) -> None:
+    """The page's address, once; with the token only where stdout is a terminal."""
     if token is None:
         print(f"review server: {app.url}  (Ctrl-C to stop)", flush=True)
     elif sys.stdout.isatty():
@@ -208,18 +229,6 @@ def _review(args: argparse.Namespace) -> int:
             "or append ?token=...; it is not printed where stdout is not a terminal)",
             flush=True,
         )
-
-    def on_sigterm(_signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt  # leave through the same path as Ctrl-C: claims released
-
-    signal.signal(signal.SIGTERM, on_sigterm)
-    try:
-        app.wait()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        app.stop()
-    return 0
 
 
 def _review_token(args: argparse.Namespace) -> str | None:

@@ -122,7 +122,7 @@ def _hostile_copy(src: Path, dst: Path) -> None:
 @pytest.mark.browser
 def test_audit_panel_shows_file_strings_as_text(
     audit_fixture, audit_file, tmp_path: Path, browser, inspector_server
-) -> None:  # noqa: ANN001
+) -> None:
     hostile = tmp_path / "seq.audit-evil.mcap"
     _hostile_copy(audit_file, hostile)
     server = inspector_server(

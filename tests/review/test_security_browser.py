@@ -149,7 +149,7 @@ class _OtherSite(BaseHTTPRequestHandler):
 
     target = ""
 
-    def do_GET(self) -> None:  # noqa: N802 (http.server's name)
+    def do_GET(self) -> None:
         body = (
             "<!doctype html><script>"
             "window.result = 'pending';"

@@ -136,7 +136,7 @@ def _hostile_sequence(folder: Path) -> tuple[Path, Path]:
 
 
 @pytest.mark.browser
-def test_serve_shows_file_strings_as_text(tmp_path: Path, browser, inspector_server) -> None:  # noqa: ANN001
+def test_serve_shows_file_strings_as_text(tmp_path: Path, browser, inspector_server) -> None:
     path, pred = _hostile_sequence(tmp_path)
     server = inspector_server(["serve", str(path), "--pred", str(pred), "--port", str(free_port())])
     try:
