@@ -326,6 +326,8 @@ class FrameLabel:
         q_cam0_tip_xyzw: (4,) float64 the rotation of ``T_cam0_tip`` as (x, y, z, w), or None.
         ypr_cam0_tip_rad: (3,) float64 yaw, pitch, roll of ``T_cam0_tip``, or None.
         cams: (cam0, cam1) per-camera labels.
+        visibility: (2,) float64 the share of the object visible in cam0 and cam1 where the
+            source annotates it (HOT3D clips; NaN: not annotated in that camera), or None.
     """
 
     frame_index: int
@@ -338,6 +340,7 @@ class FrameLabel:
     T_vicon_cam0: FloatArray | None = None
     q_cam0_tip_xyzw: FloatArray | None = None
     ypr_cam0_tip_rad: FloatArray | None = None
+    visibility: FloatArray | None = None
 
     @property
     def tip_cam0(self) -> FloatArray:
@@ -391,6 +394,11 @@ class FrameLabel:
                 T_vicon_cam0=_optional_transform(o.get("T_vicon_cam0"), "T_vicon_cam0"),
                 q_cam0_tip_xyzw=_optional_array(q, (4,), "q_cam0_tip_xyzw"),
                 ypr_cam0_tip_rad=_optional_array(ypr, (3,), "ypr_cam0_tip_rad"),
+                visibility=(
+                    None
+                    if o.get("visibility") is None
+                    else _array(o["visibility"], (2,), "visibility", nullable_items=True)
+                ),
             )
         except RecordFieldError as exc:
             raise _wrap(exc, path=path, topic=topic, frame=frame) from None
@@ -413,6 +421,8 @@ class FrameLabel:
         if self.ypr_cam0_tip_rad is not None:
             out["ypr_cam0_tip_rad"] = _json_floats(self.ypr_cam0_tip_rad)
         out["cams"] = [c.to_json() for c in self.cams]
+        if self.visibility is not None:
+            out["visibility"] = _json_floats(self.visibility)
         return out
 
 

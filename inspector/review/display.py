@@ -152,6 +152,7 @@ class ItemDisplay:
             trajectory=trajectory,
             pred_tip_cam0_m=pred,
             T_pred=T_pred,
+            corners_tip=src.hand_cube_tip,
         )
 
     def _pred(self, item: Item, frame: int) -> NDArray[np.float64] | None:

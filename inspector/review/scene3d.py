@@ -15,6 +15,7 @@ import viser
 from numpy.typing import NDArray
 
 from inspector.geometry.conventions import viser_from_T
+from inspector.views.overlays import HAND_CUBE_CORNERS_TIP
 from inspector.views.style import ERROR_COLOR, GT_STYLE
 
 from .render import PRED, cube_segments
@@ -94,6 +95,7 @@ class ReviewScene:
         trajectory: list[NDArray[np.float64]],
         pred_tip_cam0_m: NDArray[np.float64] | None,
         T_pred: NDArray[np.float64] | None,
+        corners_tip: NDArray[np.float64] = HAND_CUBE_CORNERS_TIP,
     ) -> None:
         """Show one frame.
 
@@ -103,6 +105,7 @@ class ReviewScene:
             trajectory: (3,) labelled tip positions of the neighbouring frames, metres in cam0.
             pred_tip_cam0_m: (3,) the predicted tip, metres in cam0, or None.
             T_pred: (4, 4) pose of the predicted cube (:func:`render.pred_T_cam0_tip`), or None.
+            corners_tip: (8, 3) the recording's cube, metres, tip frame.
         """
         if T_cam0_tip is None:
             self.hide()
@@ -111,14 +114,14 @@ class ReviewScene:
         self.cam0.visible = True
         self.gt_tip.points = gt[None].astype(np.float32)
         self.gt_tip.visible = True
-        self.gt_cube.points = cube_segments(T_cam0_tip)
+        self.gt_cube.points = cube_segments(T_cam0_tip, corners_tip)
         self.gt_cube.visible = True
         if len(trajectory) >= 2:
             t = np.asarray(trajectory, np.float32)
             self.gt_trajectory.points = np.stack([t[:-1], t[1:]], 1)
         self.gt_trajectory.visible = len(trajectory) >= 2
         if T_pred is not None:
-            self.pred_cube.points = cube_segments(T_pred)
+            self.pred_cube.points = cube_segments(T_pred, corners_tip)
         self.pred_cube.visible = T_pred is not None
         ok = pred_tip_cam0_m is not None and bool(np.isfinite(pred_tip_cam0_m).all())
         if ok:

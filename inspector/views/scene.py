@@ -19,7 +19,7 @@ from inspector.geometry.transforms import R_from_q_xyzw, rotation_angle, se3, se
 from inspector.recording.records import Detection, FrameLabel, PredictionFrame
 
 from .inputs import FrameInput, PredictionSource
-from .overlays import CubeOverlay, hand_cube_overlay, unproject_uvz
+from .overlays import HAND_CUBE_CORNERS_TIP, CubeOverlay, hand_cube_overlay, unproject_uvz
 from .style import GT_STYLE, LayerStyle, prediction_style
 
 __all__ = [
@@ -189,7 +189,11 @@ def _finite(a: FloatArray | None) -> FloatArray | None:
 
 
 def _gt_overlays(
-    label: FrameLabel, rig: StereoRig, cube: bool, samples: int
+    label: FrameLabel,
+    rig: StereoRig,
+    cube: bool,
+    samples: int,
+    corners_tip: FloatArray,
 ) -> tuple[Overlay2D, Overlay2D]:
     out = []
     for i, camera in enumerate((rig.cam0, rig.cam1)):
@@ -197,8 +201,12 @@ def _gt_overlays(
         overlay = None
         if cube:
             T_cam_tip = label.T_cam_tip(i, rig.T_cam1_cam0)
-            overlay = hand_cube_overlay(camera, T_cam_tip, samples_per_edge=samples)
-        kp_uv = c.keypoints_uvz[:, :2] if len(c.keypoints_uvz) else None
+            overlay = hand_cube_overlay(
+                camera, T_cam_tip, samples_per_edge=samples, corners_tip=corners_tip
+            )
+        kp = c.keypoints_uvz
+        # A keypoint the camera cannot project is stored as null (NaN here): leave it out.
+        kp_uv = kp[np.all(np.isfinite(kp[:, :2]), axis=1), :2] if len(kp) else None
         out.append(
             Overlay2D(
                 GT_STYLE,
@@ -314,6 +322,7 @@ def build_frame_scene(
     *,
     samples_per_edge: int = 32,
     cube: bool = True,
+    corners_tip: FloatArray = HAND_CUBE_CORNERS_TIP,
 ) -> FrameScene:
     """Computes the overlays, poses and metrics of one frame.
 
@@ -323,6 +332,8 @@ def build_frame_scene(
         sources: the prediction files.
         samples_per_edge: hand-cube edge resolution.
         cube: project the hand cube (False when only poses and metrics are wanted).
+        corners_tip: (8, 3) the cube's corners in the tip frame, metres (the sequence's
+            ``SequenceInfo.hand_cube_tip``).
 
     Returns:
         The frame's scene.
@@ -330,7 +341,9 @@ def build_frame_scene(
     label = frame.label
     T_cam0_tip = label.T_cam0_tip if label is not None else None
     T_vicon_cam0 = label.T_vicon_cam0 if label is not None else None
-    gt = _gt_overlays(label, rig, cube, samples_per_edge) if label is not None else None
+    gt = (
+        _gt_overlays(label, rig, cube, samples_per_edge, corners_tip) if label is not None else None
+    )
     preds = []
     matched = list(frame.matched_anchors_xyxy)
     for i, (source, pred) in enumerate(zip(sources, frame.predictions, strict=False)):
