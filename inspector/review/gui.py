@@ -95,7 +95,7 @@ class ReviewGui:
         """Make the panel of ``client``'s tab (the verdict buttons come per item)."""
         gui = client.gui
         o = _ORDER
-        gui.configure_theme(control_width="large")
+        gui.configure_theme(control_width="large", show_share_button=False)
         status = gui.add_markdown("Connecting…", order=o["status"])
         info = gui.add_markdown("", order=o["info"])
         name = gui.add_text(

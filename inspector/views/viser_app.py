@@ -269,7 +269,7 @@ class ViserApp:
     def _build_gui(self) -> None:
         gui = self.server.gui
         info = self.source.info()
-        gui.configure_theme(control_width="large")
+        gui.configure_theme(control_width="large", show_share_button=False)
         gui.add_markdown(f"**{escape(info.path)}** — {info.num_frames} frames")
         with gui.add_folder("Timeline"):
             self.g_slider = gui.add_slider(

@@ -27,6 +27,9 @@ Each browser also gets a random id in an ``HttpOnly`` cookie (``hmd_browser``) o
 load; :meth:`ServedViser.browser_id` gives it for a connected client, so an app can remember
 per-browser choices (the review page's reviewer name).
 
+The pages also hide viser's "share" button (a public tunnel would carry the page past these
+checks' intent; through the tunnel the ``Host`` check refuses it anyway).
+
 The hook is installed by swapping, only while ``viser.ViserServer`` starts and under a lock,
 the ``websockets`` module seen by ``viser.infra._infra``; the swap is undone before
 :func:`serve_viser` returns, and a viser whose start does not go through it is refused (the
