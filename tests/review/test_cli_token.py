@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from inspector.cli import main
 from inspector.review.store import ReviewStore
 
 from .conftest import fill
@@ -30,26 +31,19 @@ def db(tmp_path: Path) -> Path:
     return p
 
 
-def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "inspector.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        env=env,
-    )
+def _main(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
+    code = main(list(args))
+    return code, capsys.readouterr().err
 
 
-def test_a_token_on_the_command_line_is_refused(db: Path) -> None:
-    r = _cli("review", "--db", str(db), "--port", "0", "--token", TOKEN)
-    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
-    assert (
-        "`ps`" in r.stderr and "--token-file" in r.stderr and "INSPECTOR_REVIEW_TOKEN" in r.stderr
-    )
-    assert TOKEN not in r.stderr + r.stdout and "Traceback" not in r.stderr
+def test_a_token_on_the_command_line_is_refused(db: Path, capsys) -> None:
+    code, err = _main(capsys, "review", "--db", str(db), "--port", "0", "--token", TOKEN)
+    assert code == 2 and err.count("\n") == 1, err
+    assert "`ps`" in err and "--token-file" in err and "INSPECTOR_REVIEW_TOKEN" in err
+    assert TOKEN not in err and "Traceback" not in err
 
 
-def test_bad_token_files_are_one_line_errors(db: Path, tmp_path: Path) -> None:
+def test_bad_token_files_are_one_line_errors(db: Path, tmp_path: Path, capsys) -> None:
     empty = tmp_path / "empty.token"
     empty.write_text("\n")
     two = tmp_path / "two.token"
@@ -59,11 +53,13 @@ def test_bad_token_files_are_one_line_errors(db: Path, tmp_path: Path) -> None:
         (empty, "one non-empty line"),
         (two, "one non-empty line"),
     ):
-        r = _cli("review", "--db", str(db), "--port", "0", "--token-file", str(path))
-        assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
-        assert message in r.stderr and str(path) in r.stderr
-    r = _cli("review", "--db", str(db), "--host", "0.0.0.0", "--port", "0")
-    assert r.returncode == 2 and "needs a shared token" in r.stderr and "--token-file" in r.stderr
+        code, err = _main(
+            capsys, "review", "--db", str(db), "--port", "0", "--token-file", str(path)
+        )
+        assert code == 2 and err.count("\n") == 1, err
+        assert message in err and str(path) in err
+    code, err = _main(capsys, "review", "--db", str(db), "--host", "0.0.0.0", "--port", "0")
+    assert code == 2 and "needs a shared token" in err and "--token-file" in err
 
 
 def _serve(args: list[str], *, env: dict, tty: bool) -> tuple[subprocess.Popen, str, int | None]:

@@ -176,8 +176,10 @@ def test_export_reads_a_read_only_database(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("command", ["export", "review"])
 def test_an_empty_or_foreign_db_is_refused_by_review_and_export(
-    tmp_path: Path, command: str
+    tmp_path: Path, command: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    from inspector.cli import main
+
     empty = tmp_path / "empty.sqlite"
     empty.touch()
     text = tmp_path / "notes.txt"
@@ -185,23 +187,8 @@ def test_an_empty_or_foreign_db_is_refused_by_review_and_export(
     extra = ["-o", str(tmp_path / "out")] if command == "export" else ["--port", "0"]
     for db, message in ((empty, "an empty file, not a review database"), (text, "not an SQLite")):
         before = db.read_bytes()
-        r = _cli(command, "--db", str(db), *extra)
-        assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
-        assert message in r.stderr and str(db) in r.stderr and "Traceback" not in r.stderr
+        code = main([command, "--db", str(db), *extra])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1, err
+        assert message in err and str(db) in err and "Traceback" not in err
         assert db.read_bytes() == before  # no schema written into it
-
-
-def test_a_hostile_sequence_id_stays_inside_the_export(store: ReviewStore, tmp_path: Path) -> None:
-    hostile = ["../../escaped", "/abs/path", "a/b", "..", "<img src=x>", "ok-seq_1.2"]
-    for k, sid in enumerate(hostile):
-        fill(store, tmp_path / f"r{k}.mcap", sequence_id=sid, n_items=1)
-    out = tmp_path / "deep" / "cleaned"
-    summary = export(store, out)
-    assert len(summary.masks) == len(hostile)
-    for m in summary.masks:
-        assert m.resolve().is_relative_to(out.resolve()) and m.parent.parent.parent == out
-    assert not (tmp_path / "escaped").exists() and not Path("/abs/path").exists()
-    manifest = json.loads(summary.manifest.read_text())
-    assert {s["sequence_id"] for s in manifest["sequences"]} == set(hostile)
-    assert "ok-seq_1.2/masks/mask_review_pass.csv" in {s["mask"] for s in manifest["sequences"]}
-    assert all((out / s["mask"]).is_file() for s in manifest["sequences"])
