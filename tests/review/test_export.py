@@ -192,3 +192,19 @@ def test_an_empty_or_foreign_db_is_refused_by_review_and_export(
         assert code == 2 and err.count("\n") == 1, err
         assert message in err and str(db) in err and "Traceback" not in err
         assert db.read_bytes() == before  # no schema written into it
+
+
+def test_a_hostile_sequence_id_stays_inside_the_export(store: ReviewStore, tmp_path: Path) -> None:
+    hostile = ["../../escaped", "/abs/path", "a/b", "..", "<img src=x>", "ok-seq_1.2"]
+    for k, sid in enumerate(hostile):
+        fill(store, tmp_path / f"r{k}.mcap", sequence_id=sid, n_items=1)
+    out = tmp_path / "deep" / "cleaned"
+    summary = export(store, out)
+    assert len(summary.masks) == len(hostile)
+    for m in summary.masks:
+        assert m.resolve().is_relative_to(out.resolve()) and m.parent.parent.parent == out
+    assert not (tmp_path / "escaped").exists() and not Path("/abs/path").exists()
+    manifest = json.loads(summary.manifest.read_text())
+    assert {s["sequence_id"] for s in manifest["sequences"]} == set(hostile)
+    assert "ok-seq_1.2/masks/mask_review_pass.csv" in {s["mask"] for s in manifest["sequences"]}
+    assert all((out / s["mask"]).is_file() for s in manifest["sequences"])
