@@ -44,6 +44,26 @@ def browser() -> Iterator:
         b.close()
 
 
+#: ``python -c`` code running ``inspector`` with Python's Ctrl-C handler, also when pytest itself
+#: runs with SIGINT ignored (a background job of a non-interactive shell, whose children inherit
+#: the ignored SIGINT): the tests stop servers with SIGINT, as a user's Ctrl-C does.
+RUN_CLI_WITH_SIGINT = (
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "from inspector.cli import main; raise SystemExit(main(sys.argv[1:]))"
+)
+
+
+def cli_argv(*args: str) -> list[str]:
+    """The argv of ``inspector ARGS`` in a child that stops on SIGINT (``RUN_CLI_WITH_SIGINT``)."""
+    return [sys.executable, "-c", RUN_CLI_WITH_SIGINT, *args]
+
+
+@pytest.fixture(name="cli_argv")
+def cli_argv_fixture() -> Callable[..., list[str]]:
+    """``cli_argv(*args)``: the argv of ``inspector ARGS`` in a child that stops on SIGINT."""
+    return cli_argv
+
+
 class ServerProcess:
     """An ``inspector`` command serving a page: ``proc`` and the ``url`` it printed."""
 
@@ -68,7 +88,7 @@ class ServerProcess:
 
 @pytest.fixture
 def inspector_server() -> Iterator[Callable[..., ServerProcess]]:
-    """``start(args, url_prefix="viser: ", timeout_s=60)``: run ``python -m inspector.cli args``.
+    """``start(args, url_prefix="viser: ", timeout_s=60)``: run ``inspector args`` (``cli_argv``).
 
     Returns once the process printed a line starting with ``url_prefix`` holding an http URL.
     """
@@ -78,7 +98,7 @@ def inspector_server() -> Iterator[Callable[..., ServerProcess]]:
         args: list[str], *, url_prefix: str = "viser: ", timeout_s: float = 60.0
     ) -> ServerProcess:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "inspector.cli", *args],
+            cli_argv(*args),
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,

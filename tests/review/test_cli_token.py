@@ -9,7 +9,6 @@ import pty
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -62,13 +61,13 @@ def test_bad_token_files_are_one_line_errors(db: Path, tmp_path: Path, capsys) -
     assert code == 2 and "needs a shared token" in err and "--token-file" in err
 
 
-def _serve(args: list[str], *, env: dict, tty: bool) -> tuple[subprocess.Popen, str, int | None]:
+def _serve(argv: list[str], *, env: dict, tty: bool) -> tuple[subprocess.Popen, str, int | None]:
     """Start the server; returns (process, what it printed up to its URL line, pty fd)."""
     master = None
     if tty:
         master, slave = pty.openpty()
         proc = subprocess.Popen(
-            [sys.executable, "-m", "inspector.cli", *args],
+            argv,
             stdout=slave,
             stderr=subprocess.DEVNULL,
             env=env,
@@ -77,7 +76,7 @@ def _serve(args: list[str], *, env: dict, tty: bool) -> tuple[subprocess.Popen, 
         read = lambda: os.read(master, 4096).decode(errors="replace")  # noqa: E731
     else:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "inspector.cli", *args],
+            argv,
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
             env=env,
@@ -119,7 +118,7 @@ def _login(url: str) -> int:
 
 @pytest.mark.parametrize("source", ["file", "env"])
 def test_the_token_is_never_printed_nor_visible_in_ps(
-    db: Path, tmp_path: Path, source: str
+    db: Path, tmp_path: Path, source: str, cli_argv
 ) -> None:
     import psutil
 
@@ -132,7 +131,7 @@ def test_the_token_is_never_printed_nor_visible_in_ps(
         args += ["--token-file", str(f)]
     else:
         env["INSPECTOR_REVIEW_TOKEN"] = TOKEN
-    proc, out, master = _serve(args, env=env, tty=False)
+    proc, out, master = _serve(cli_argv(*args), env=env, tty=False)
     try:
         assert TOKEN not in out and "it is not printed" in out
         url = re.search(r"review server: (http://\S+)", out).group(1)
@@ -144,11 +143,10 @@ def test_the_token_is_never_printed_nor_visible_in_ps(
         _stop(proc, master)
 
 
-def test_the_url_with_the_token_is_printed_once_to_a_terminal(db: Path) -> None:
+def test_the_url_with_the_token_is_printed_once_to_a_terminal(db: Path, cli_argv) -> None:
     env = dict(os.environ, INSPECTOR_REVIEW_TOKEN=TOKEN)
-    proc, out, master = _serve(
-        ["review", "--db", str(db), "--port", "0", "--reviewer", "alice"], env=env, tty=True
-    )
+    argv = cli_argv("review", "--db", str(db), "--port", "0", "--reviewer", "alice")
+    proc, out, master = _serve(argv, env=env, tty=True)
     try:
         assert out.count(TOKEN) == 1, out
         url = re.search(r"review server: (http://\S+)", out).group(1)
