@@ -15,6 +15,8 @@ predicts a cam1 tip, else the predicted 3D tip projected into both cameras), the
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
@@ -24,9 +26,23 @@ from numpy.typing import NDArray
 
 from inspector.errors import ModelError
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import q_wxyz_from_R, se3_inverse
+from inspector.geometry.transforms import q_wxyz_from_R, se3_apply
 
 from .scoring import PredictionBatch
+
+
+@contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """torch's intra-op thread count set to ``n`` inside, the caller's restored after."""
+    if n is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 class CheckpointPredictor:
@@ -34,7 +50,8 @@ class CheckpointPredictor:
 
     Args:
         ckpt: checkpoint file written by ``inspector train``.
-        threads: torch intra-op threads (None leaves torch's default).
+        threads: torch intra-op threads while this predictor runs (None: torch's setting). The
+            process-wide setting is restored after each call, so the caller's is never changed.
 
     Raises:
         ModelError: unreadable checkpoint, or a variant that does not predict a 3D tip.
@@ -54,8 +71,7 @@ class CheckpointPredictor:
         self.name = str(payload.get("variant", self.parts.config.variant))
         self.checkpoint_sha256 = file_sha256(self.path)
         self.model = self.parts.model.eval()
-        if threads:
-            torch.set_num_threads(int(threads))
+        self.threads = int(threads) if threads else None
         self._cams_input: list | None = None
         self._rig: StereoRig | None = None
 
@@ -84,8 +100,7 @@ class CheckpointPredictor:
         xyz = lifted["tip_cam0_xyz"]
         if xyz is None or not np.isfinite(xyz).all():
             return None
-        T10 = se3_inverse(self._rig.T_cam0_cam1)
-        p1 = T10[:3, :3] @ np.asarray(xyz, np.float64) + T10[:3, 3]
+        p1 = se3_apply(self._rig.T_cam1_cam0, np.asarray(xyz, np.float64)[None])[0]
         uv0, ok0 = self._rig.cam0.project(np.asarray(xyz, np.float64)[None])
         uv1, ok1 = self._rig.cam1.project(p1[None])
         return uv1[0] - uv0[0] if ok0[0] and ok1[0] else None
@@ -108,9 +123,10 @@ class CheckpointPredictor:
 
         if self._cams_input is None or self._rig is None:
             raise ModelError("bind(rig) the predictor to a recording's rig first", path=self.path)
-        with torch.inference_mode():
+        with torch.inference_mode(), _torch_threads(self.threads):
             out = self.model(x)
-        self.parts.postprocess.detections_per_img = 1
+        # Detections come sorted by score (NMS order): the first is the top one. The shared
+        # post-processor is not changed to keep only one.
         dets = self.parts.postprocess(out, self.parts.model.anchors)
         res = PredictionBatch.tips_only(np.full((len(dets), 3), np.nan))
         for b, det in enumerate(dets):
