@@ -43,6 +43,13 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             default=24,
             help="views of the hand-eye capture (default 24; fewer only for quick tests)",
         )
+        parser.add_argument(
+            "--markers",
+            default="as-captured",
+            choices=("as-captured", "always", "never"),
+            help="tracking markers: as-captured (default: hidden by the hand unless the pose "
+            "shows them), always (every marker in front of the camera drawn) or never (none)",
+        )
         parser.add_argument("--list", action="store_true", help="list patterns and users, exit")
         parser.add_argument(
             "--contact-sheet",
@@ -137,6 +144,7 @@ def _synth(args: argparse.Namespace) -> int:
         lighting=args.lighting,
         calibration_only=args.calibration_only,
         image_format=args.image_format,
+        markers=args.markers,
     )
     cfg.validate()
     sim = SequenceSimulator(cfg)

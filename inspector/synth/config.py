@@ -10,6 +10,7 @@ from inspector.errors import InputError
 from . import calibration as cal
 from .controller import get_controller
 from .lighting import get_lighting
+from .markers import check_marker_mode
 from .patterns import pattern_info
 from .users import get_user
 
@@ -47,6 +48,9 @@ class SynthConfig:
         calibration_only: write only the calibration captures (kind ``calibration``).
         image_format: ``png``, ``jpeg`` or ``raw`` (``foxglove.RawImage`` mono8, zstd chunks).
         handeye_views: views of the hand-eye capture (24; fewer only for quick tests).
+        markers: ``as-captured`` (occluded by the hand as in the paper's capture), ``always``
+            (every marker in front of the camera drawn) or ``never`` (none drawn); see
+            :mod:`inspector.synth.markers`.
     """
 
     user: int = 1
@@ -59,6 +63,7 @@ class SynthConfig:
     calibration_only: bool = False
     image_format: str = "png"
     handeye_views: int = cal.HANDEYE_VIEWS
+    markers: str = "as-captured"
 
     def validate(self) -> None:
         """Raises InputError for any unusable field."""
@@ -89,6 +94,7 @@ class SynthConfig:
                 f"handeye views must be an integer in 3..200, got {self.handeye_views!r}",
                 field="handeye_views",
             )
+        check_marker_mode(self.markers)
         if self.image_format not in ("png", "jpeg", "raw"):
             raise InputError(
                 f"image format {self.image_format!r}: expected png, jpeg or raw",
@@ -96,5 +102,13 @@ class SynthConfig:
             )
 
     def key(self) -> str:
-        """Canonical text of the configuration (the sequence id is derived from it)."""
-        return json.dumps(asdict(self), sort_keys=True)
+        """Canonical text of the configuration (the sequence id is derived from it).
+
+        ``markers`` enters only when it is not the default, so that an as-captured capture keeps
+        the id it had before the option existed, and its ``always`` / ``never`` twins get ids of
+        their own.
+        """
+        d = asdict(self)
+        if d["markers"] == "as-captured":
+            del d["markers"]
+        return json.dumps(d, sort_keys=True)

@@ -14,7 +14,10 @@ mostly below the top face (-y), and more to the right (palm) than to the left (f
 The ``cb`` frame is the back-constellation frame the Vicon system reports (``T_vicon_cb``): its
 origin is the markers' centroid and its axes are tilted arbitrarily relative to ``tip``, as for a
 constellation defined by clicking markers in the Vicon software. Three versions (v1, v2, v3) carry
-the markers at different places, each mostly hidden by the hand.
+the markers at different places, each mostly hidden by the hand: over the 13 patterns of users 3
+and 17 (one capture each, every 5th frame), a marker shows in either camera in 16 % (v1), 11 %
+(v2) and 20 % (v3) of the frames, from none in ``rest`` to most frames of ``wrist_twists``
+(the paper: "occluded by human hand most of the time", yet visible in some poses).
 """
 
 from __future__ import annotations
@@ -44,10 +47,10 @@ PAD_SCALE = np.array([0.011, 0.0016, 0.011])
 _MARKERS_TIP = {
     # Underside, between the curled fingers and the palm.
     "v1": [
-        [-0.010, -0.022, 0.040],
-        [0.012, -0.024, 0.055],
-        [-0.006, -0.024, 0.075],
-        [0.010, -0.021, 0.090],
+        [-0.010, -0.022, 0.041],
+        [0.012, -0.024, 0.056],
+        [-0.006, -0.024, 0.076],
+        [0.010, -0.021, 0.091],
     ],
     # On a bracket along the outside of the palm's heel (seen when the wrist turns).
     "v2": [
@@ -57,12 +60,12 @@ _MARKERS_TIP = {
         [0.052, -0.052, 0.090],
         [0.046, -0.062, 0.100],
     ],
-    # On a bracket around the controller's nose, below and right of the index finger.
+    # On a bracket behind the controller's nose, below and right of the index finger.
     "v3": [
-        [-0.005, -0.016, 0.010],
-        [0.016, -0.006, 0.008],
-        [0.025, -0.034, 0.012],
-        [0.026, -0.016, 0.012],
+        [-0.005, -0.018, 0.020],
+        [0.016, -0.008, 0.018],
+        [0.025, -0.036, 0.022],
+        [0.026, -0.018, 0.022],
     ],
 }
 _CB_TILT_ROTVEC = {

@@ -5,9 +5,11 @@ follows the Kannala-Brandt model exactly. Per frame, every primitive's bounding 
 against 16x16-pixel tiles (a tile's bearing cone against the sphere's cone), and rays are cast
 only inside the bounding box of the tiles it touches. The room behind is evaluated at a reduced
 resolution (the background moves with the head: its rays are rotated by the camera pose) and
-upsampled. Shading is Lambert (key light) + ambient + a fill from the headset's direction;
-markers are retro-reflective (bright towards the camera). The sensor adds vignetting, a slight
-blur and read noise, and writes monochrome uint8.
+upsampled. Shading is Lambert (key light) + ambient + a fill from the headset's direction.
+Markers (spheres with the marker id) are not ray-cast with the rest: :mod:`.markers` splats them
+afterwards, anti-aliased and retro-reflective (they return the headset's IR illumination and clip
+the sensor), occluded by what the ray-cast found in front of them. The sensor adds vignetting, a
+slight blur and read noise, and writes monochrome uint8.
 
 Object ids in the optional mask: 0 background, 1 right hand and arm, 2 controller, 3 marker,
 4 left hand and arm.
@@ -26,6 +28,7 @@ from numpy.typing import NDArray
 from inspector.geometry import FisheyeCamera
 
 from .lighting import Lighting, key_direction
+from .markers import MARKER_COUNTS, MarkerMode, MarkerSplat, splat_markers
 from .raycast import blob_normal, blob_t, capsule_normal, capsule_t, sphere_normal, sphere_t
 from .room import EnvironmentMap
 
@@ -37,7 +40,6 @@ OBJECT_NAMES = {0: "background", 1: "hand", 2: "controller", 3: "marker", 4: "le
 
 _TILE = 16
 _COUNTS_PER_RADIANCE = 200.0
-_MARKER_COUNTS = 250.0
 
 
 def _empty(*shape: int) -> FloatArray:
@@ -52,8 +54,9 @@ class Primitives:
     (K,), ``cap_group`` (K,) int (capsules of a group are cast together over their joint box).
     Blobs (raycast.py): ``blob_c`` (K, 3), ``blob_R`` (K, 3, 3), ``blob_s`` (K, 3), ``blob_h`` (K,).
     Each kind has ``*_obj`` (K,) uint8 object ids and ``*_alb`` (K,) albedo; spheres with
-    ``sph_obj == OBJ_MARKER`` are retro-reflective. Blobs with the same ``blob_group`` are cast
-    together (empty ``blob_group``: each alone); all spheres are cast together.
+    ``sph_obj == OBJ_MARKER`` are retro-reflective markers (splatted, see :mod:`.markers`).
+    Blobs with the same ``blob_group`` are cast together (empty ``blob_group``: each alone); all
+    other spheres are cast together.
     """
 
     sph_c: FloatArray = field(default_factory=lambda: _empty(3))
@@ -111,6 +114,19 @@ class Primitives:
             np.concatenate([self.sph_r, cr]),
             np.concatenate([np.arange(ns), ns + owner]),
         )
+
+
+class CameraRender(NamedTuple):
+    """One rendered image.
+
+    Attributes:
+        image: (H, W) uint8. mask: (H, W) uint8 object ids, or None.
+        markers: what was drawn of the marker spheres (``sph_obj == OBJ_MARKER``, in order).
+    """
+
+    image: NDArray[np.uint8]
+    mask: NDArray[np.uint8] | None
+    markers: MarkerSplat
 
 
 class _Tables(NamedTuple):
@@ -244,20 +260,54 @@ class Renderer:
         with_mask: bool = False,
         board: Board | None = None,
     ) -> tuple[NDArray[np.uint8], NDArray[np.uint8] | None]:
+        """Renders one image (markers as captured); see :meth:`render_full`.
+
+        Returns:
+            ((H, W) uint8 image, (H, W) uint8 object ids or None).
+        """
+        out = self.render_full(
+            prims, T_vicon_cam, env, light, rng, with_mask=with_mask, board=board
+        )
+        return out.image, out.mask
+
+    def render_full(
+        self,
+        prims: Primitives,
+        T_vicon_cam: FloatArray,
+        env: EnvironmentMap,
+        light: Lighting,
+        rng: np.random.Generator,
+        *,
+        with_mask: bool = False,
+        board: Board | None = None,
+        markers: MarkerMode = "as-captured",
+    ) -> CameraRender:
         """Renders one image.
 
         Args:
             prims: shapes in this camera's frame (``Primitives.transformed(T_cam_vicon)``).
             T_vicon_cam: (4, 4) camera pose in the room (for the background and the light).
             env: the room's environment map; light: the lighting condition.
-            rng: draws the per-frame noise offsets.
+            rng: draws the per-frame noise offsets (two integers per image).
             with_mask: also return the object-id mask.
             board: a calibration chessboard to draw (in this camera's frame), if any.
+            markers: ``as-captured``, ``always`` or ``never`` (:mod:`.markers`).
 
         Returns:
-            ((H, W) uint8 image, (H, W) uint8 object ids or None).
+            :class:`CameraRender`.
         """
         W, H = self.size
+        is_marker = prims.sph_obj == OBJ_MARKER
+        marker_c, marker_r = prims.sph_c[is_marker], prims.sph_r[is_marker]
+        if is_marker.any():
+            keep = ~is_marker
+            prims = replace(
+                prims,
+                sph_c=prims.sph_c[keep],
+                sph_r=prims.sph_r[keep],
+                sph_obj=prims.sph_obj[keep],
+                sph_alb=prims.sph_alb[keep],
+            )
         R_vc = T_vicon_cam[:3, :3]
         shade_t = self._to_tiles(self.background(env, T_vicon_cam))
         depth_t = np.full(shade_t.shape, np.inf, np.float32)
@@ -342,10 +392,6 @@ class Renderer:
             rad = alb * (
                 light.ambient * (0.6 + 0.4 * facing) + light.key * lam + light.fill * facing
             )
-            if kind == "s":
-                marker = o == OBJ_MARKER
-                level = _MARKER_COUNTS / (_COUNTS_PER_RADIANCE * light.exposure)
-                rad = np.where(marker, level * (0.55 + 0.45 * facing), rad)
             shape = (len(tt), _TILE * _TILE)
             dsub[hit] = tmin[hit]
             depth_t[tt] = dsub.reshape(shape)
@@ -357,7 +403,22 @@ class Renderer:
             obj_t[tt] = osub.reshape(shape)
 
         counts = self._from_tiles(shade_t)  # a fresh (H, W) float32 array
+        obj = np.ascontiguousarray(self._from_tiles(obj_t)) if with_mask else None
         gain = np.float32(_COUNTS_PER_RADIANCE * light.exposure * light.contrast)
+        # Radiance of a fully covered marker pixel: MARKER_COUNTS at the sensor (before
+        # vignetting), whatever the exposure, since the headset's own illuminator lights it.
+        level = (MARKER_COUNTS - (1 - light.contrast) * 110) / float(gain)
+        splat = splat_markers(
+            self.camera,
+            marker_c,
+            marker_r,
+            counts,
+            self._from_tiles(depth_t),
+            obj,
+            level=level,
+            mode=markers,
+            obj_id=OBJ_MARKER,
+        )
         cv2.multiply(counts, self.gain, dst=counts, scale=float(gain))
         if light.contrast != 1.0:
             counts += np.float32((1 - light.contrast) * 110)
@@ -369,7 +430,7 @@ class Renderer:
         img[...] = counts
         if not self._all_valid:
             img[~self.valid] = 0
-        return img, (np.ascontiguousarray(self._from_tiles(obj_t)) if with_mask else None)
+        return CameraRender(img, obj, splat)
 
 
 @dataclass(frozen=True)
@@ -424,33 +485,3 @@ class Board:
         keep = on & (dist < flat_d)
         flat_d[keep] = dist[keep]
         flat_s[keep] = shade[keep]
-
-
-def occluded(
-    prims: Primitives, points: FloatArray, radii: FloatArray, *, skip_obj: int
-) -> NDArray[np.bool_]:
-    """Whether the line of sight from the camera to each sphere's front is blocked.
-
-    Args:
-        prims: shapes in the camera frame.
-        points: (M, 3) sphere centres in the camera frame (e.g. markers), metres.
-        radii: (M,) their radii.
-        skip_obj: object id whose spheres are not occluders (the markers themselves).
-
-    Returns:
-        (M,) bool, True where some other shape lies in front.
-    """
-    dist = np.linalg.norm(points, axis=-1)
-    rays = (points / np.maximum(dist, 1e-9)[:, None]).astype(np.float32)
-    front = (dist - radii)[None]
-    blocked = np.zeros(len(points), bool)
-    if len(prims.cap_r):
-        blocked |= (capsule_t(rays, prims.cap_a, prims.cap_b, prims.cap_r) < front).any(0)
-    if len(prims.blob_h):
-        blocked |= (
-            blob_t(rays, prims.blob_c, prims.blob_R, prims.blob_s, prims.blob_h) < front
-        ).any(0)
-    keep = prims.sph_obj != skip_obj
-    if np.any(keep):
-        blocked |= (sphere_t(rays, prims.sph_c[keep], prims.sph_r[keep]) < front).any(0)
-    return blocked

@@ -46,9 +46,10 @@ from .config import parse_size as parse_size
 from .controller import MARKER_RADIUS_M, VERSIONS, get_controller
 from .imu import IMU_RATE_HZ, ImuModel
 from .lighting import get_lighting
+from .markers import VISIBLE_AREA_PX, MarkerMode, check_marker_mode
 from .motion import Motion
 from .patterns import PATTERNS
-from .render import OBJ_MARKER, Board, Primitives, Renderer, occluded
+from .render import Board, Primitives, Renderer
 from .room import Room, bake_environment
 from .scene import SceneBuilder
 from .users import get_user
@@ -131,6 +132,10 @@ class SequenceSimulator:
             r_calib_noise,
         ) = (np.random.default_rng(s) for s in seq.spawn(12))
         self.rng_render = r_render
+        # Per-frame noise offsets come from their own stream keyed by the frame index, so that
+        # any frame renders identically on its own (``render_frame(i, markers="never")`` is the
+        # marker-free twin of the written frame i, pixel for pixel away from the markers).
+        self._frame_entropy = [int(v) for v in seq.spawn(1)[0].generate_state(2)]
         digest = hashlib.sha256(c.key().encode()).hexdigest()
         self.sequence_id = str(uuid.UUID(digest[:32], version=5))
         self.t0_ns = _EPOCH_NS + (int(digest[32:40], 16) % 10**7) * 10**9
@@ -193,11 +198,26 @@ class SequenceSimulator:
         T0 = T_vicon_head @ self.T_head_cam0
         return T0, T0 @ self.rig.T_cam0_cam1
 
-    def render_frame(self, i: int, *, with_mask: bool = False) -> FrameResult:
-        """Renders frame i (0 <= i < frames) and computes its truth record."""
+    def frame_rng(self, i: int) -> np.random.Generator:
+        """The generator of frame i's sensor-noise offsets (the same on every call)."""
+        return np.random.default_rng([*self._frame_entropy, int(i)])
+
+    def render_frame(
+        self, i: int, *, with_mask: bool = False, markers: MarkerMode | None = None
+    ) -> FrameResult:
+        """Renders frame i (0 <= i < frames) and computes its truth record.
+
+        Args:
+            i: frame index.
+            with_mask: also return the object-id masks.
+            markers: override the configuration's marker mode (``never``: the same frame with
+                no marker drawn; identical to the captured frame away from the markers).
+        """
         ms = self._frames
         if ms is None or not 0 <= i < self.config.frames:
             raise IndexError(f"frame {i} out of range 0..{self.config.frames - 1}")
+        mode = check_marker_mode(self.config.markers if markers is None else markers)
+        rng = self.frame_rng(i)
         prims = self.scene.build(ms, i)
         T_vicon_tip = ms.T_vicon_tip[i]
         markers_v = self.scene.markers_vicon(T_vicon_tip)
@@ -211,20 +231,19 @@ class SequenceSimulator:
         ):
             T_cv = se3_inverse(T_vc)
             pc = prims.transformed(T_cv)
-            img, mask = rend.render(
-                pc, T_vc, self.env, self.lighting, self.rng_render, with_mask=with_mask
+            out = rend.render_full(
+                pc, T_vc, self.env, self.lighting, rng, with_mask=with_mask, markers=mode
             )
-            out_img.append(img)
-            out_mask.append(mask)
+            out_img.append(out.image)
+            out_mask.append(out.mask)
             mk = se3_apply(T_cv, markers_v)
             uv, ok = cam.project(mk)
-            vis = (
-                ok
-                & cam.in_image(uv)
-                & ~occluded(pc, mk, np.full(len(mk), MARKER_RADIUS_M), skip_obj=OBJ_MARKER)
-            )
+            frac = np.where(ok & cam.in_image(uv), out.markers.visible_fraction, 0.0)
+            vis = frac * out.markers.area_px >= VISIBLE_AREA_PX
             puv, pok = cam.project(se3_apply(T_cv, palm_v[None]))
-            cams.append((np.nan_to_num(uv, nan=-1.0), vis, bool(pok[0] and cam.in_image(puv)[0])))
+            cams.append(
+                (np.nan_to_num(uv, nan=-1.0), vis, bool(pok[0] and cam.in_image(puv)[0]), frac)
+            )
         T_vicon_cam0 = self.T_vicon_cams(ms.T_vicon_head[i])[0]
         t_v = int(self.clock.vicon_from_cam([int(self.frame_ns[i])])[0])
         st = {s: state_at(s, np.array([t_v]), self.events)[0] for s in ("headset", "controller")}
@@ -241,8 +260,10 @@ class SequenceSimulator:
                 {
                     "uv0": [round(float(a), 3) for a in cams[0][0][m]],
                     "visible0": bool(cams[0][1][m]),
+                    "visible_fraction0": round(float(cams[0][3][m]), 3),
                     "uv1": [round(float(a), 3) for a in cams[1][0][m]],
                     "visible1": bool(cams[1][1][m]),
+                    "visible_fraction1": round(float(cams[1][3][m]), 3),
                 }
                 for m in range(len(markers_v))
             ],
@@ -250,6 +271,7 @@ class SequenceSimulator:
             "hand_in_view1": cams[1][2],
             "left_hand_raised": round(float(ms.left_raised[i]), 3),
             "lighting": self.lighting.name,
+            "markers_mode": mode,
         }
         return FrameResult(out_img[0], out_img[1], out_mask[0], out_mask[1], truth)
 
@@ -330,6 +352,7 @@ class SequenceSimulator:
                 "fps": FPS,
                 "simulated": True,
                 "imu_rate_hz": IMU_RATE_HZ,
+                "markers": c.markers,
             },
             "controller": self.controller.metadata(),
             "handeye_target": {
