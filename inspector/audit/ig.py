@@ -153,6 +153,16 @@ class Completeness:
         d = abs(self.f_input - self.f_baseline)
         return abs(self.delta) / d if d > 0 else (0.0 if self.delta == 0 else math.inf)
 
+    @classmethod
+    def from_dict(cls, d: dict) -> Completeness:
+        return cls(
+            f_input=float(d["f_input"]),
+            f_baseline=float(d["f_baseline"]),
+            attribution_sum=float(d["attribution_sum"]),
+            delta=float(d["delta"]),
+            tolerance=float(d["tolerance"]),
+        )
+
     def to_dict(self) -> dict:
         return {
             "f_input": self.f_input,

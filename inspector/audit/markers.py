@@ -1,17 +1,21 @@
 """Where the visible tracking markers are in a frame: the regions the marker share measures.
 
 Positions come from the labels: ``/labels`` ``cams[c].markers_uv``, the CB constellation
-projected with the *labelled* pose (what a user of real data has). Visibility:
+projected with the *labelled* pose (what a user of real data has). Visibility, and where the
+marker really is in the image:
 
-- ``truth``: a simulated capture carries ``/truth/frame`` ``markers[m].visible<c>`` (the
-  renderer's own answer: the marker is in the image and not hidden by the hand). When present it
-  is used, so the audit is measured against what was really drawn.
+- ``truth``: a simulated capture carries ``/truth/frame`` ``markers[m].visible<c>`` and
+  ``uv<c>`` (the renderer's own answer: at least a quarter of the marker's disk is drawn,
+  not hidden by the hand). When present it is used, visibility and position, so the audit is
+  measured against what was really drawn (the labelled projection is off by the label's error,
+  a pixel or two).
 - ``detected``: a real capture has no truth. A marker counts as visible when the image has a
   bright blob near its projected position: the brightest pixel within ``search_px`` of it is at
   least ``contrast`` grey levels above the median of the ring ``[2 search_px, 3 search_px]``
   around it (markers are retro-reflective and show as ≈2.5 px bright blobs in the 320x240
   training images, about 5 px in the 640x480 captures). Occluded markers and markers over a
-  bright background are not counted.
+  bright background are not counted. Its position is then the blob's brightness-weighted
+  centroid (:func:`blob_centroid`), not the labelled projection.
 - ``all``: every marker projected inside the image counts (an upper bound of the regions).
 
 The projected radius of a marker is ``f_x r_m / z`` with r_m the marker radius (the
@@ -34,6 +38,7 @@ __all__ = [
     "DEFAULT_MARKER_RADIUS_M",
     "Marker",
     "VisibilityPolicy",
+    "blob_centroid",
     "detect_blob",
     "frame_markers",
 ]
@@ -103,6 +108,33 @@ def detect_blob(
     if inner.size == 0 or ring.size == 0:
         return False
     return float(inner.max()) - float(np.median(ring)) >= contrast
+
+
+def blob_centroid(
+    image: np.ndarray, uv: Sequence[float], *, search_px: float = 4.0
+) -> tuple[float, float]:
+    """Brightness-weighted centroid of the blob near ``uv``: pixels within ``search_px`` of the
+    brightest pixel there, weighted by their excess over the local median."""
+    h, w = image.shape[:2]
+    u, v = float(uv[0]), float(uv[1])
+    r = int(np.ceil(2 * search_px))
+    u0, u1 = max(0, int(u) - r), min(w - 1, int(u) + r)
+    v0, v1 = max(0, int(v) - r), min(h - 1, int(v) + r)
+    if u0 > u1 or v0 > v1:
+        return u, v
+    patch = image[v0 : v1 + 1, u0 : u1 + 1].astype(np.float64)
+    uu, vv = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
+    near = np.hypot(uu - u, vv - v) <= search_px
+    if not near.any():
+        return u, v
+    k = np.argmax(np.where(near, patch, -np.inf))
+    pu, pv = float(uu.flat[k]), float(vv.flat[k])
+    wgt = np.clip(patch - np.median(patch), 0.0, None) * (
+        np.hypot(uu - pu, vv - pv) <= search_px / 2
+    )
+    if wgt.sum() <= 0:
+        return pu, pv
+    return float((wgt * uu).sum() / wgt.sum()), float((wgt * vv).sum() / wgt.sum())
 
 
 def frame_markers(
@@ -176,10 +208,16 @@ def frame_markers(
             if m < len(valid):
                 in_image = in_image and bool(valid[m])
             if truth_markers is not None:
-                visible = bool(truth_markers[m].get(f"visible{c}", False)) and in_image
+                tm = truth_markers[m]
+                visible = bool(tm.get(f"visible{c}", False)) and in_image
+                tuv = tm.get(f"uv{c}")
+                if visible and tuv is not None:
+                    u, v = float(tuv[0]), float(tuv[1])
             elif policy == "detected":
                 img = None if images is None else images.get(c)
                 visible = in_image and img is not None and detect_blob(img, (u, v))
+                if visible and img is not None:
+                    u, v = blob_centroid(img, (u, v))
             else:
                 visible = in_image
             out.append(

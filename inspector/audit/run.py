@@ -1,10 +1,12 @@
-"""``inspector audit``: integrated gradients over the chosen frames of a labelled sequence.
+"""``inspector audit``: do the visible markers drive the model's predictions on a recording?
 
-Reads the sequence (images, ``/labels``, ``/truth/frame`` when simulated), runs the checkpoint's
-SSD-AF on each frame exactly as ``inspector predict`` prepares it (INTER_AREA down to the input
-size, /255, the pair stacked as 2 channels for stereo variants, cam0 alone otherwise), fixes the
-anchor on the clean input, attributes every target, checks completeness, measures the marker
-share and writes the audit file (:mod:`inspector.audit.io`).
+Reads the labelled sequence (images, ``/labels``, ``/truth/frame`` when simulated), and for each
+chosen frame: fixes the matched detection on the clean frame, runs the counterfactual test
+(markers painted out against random disks of hand and controller, checked against the
+simulator's marker-free render when the sequence is simulated), attributes the targets with
+integrated gradients (adaptive steps), measures the marker share and the markers' attribution
+against the null disks; writes the audit file (:mod:`inspector.audit.io`) through a temporary
+beside it, and the recording's verdict (:mod:`inspector.audit.verdict`) last.
 """
 
 from __future__ import annotations
@@ -16,18 +18,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
-import numpy as np
 import torch
 
 from inspector.errors import InputError, RecordingError
 
-from .engine import FrameAudit, audit_input, compute_shares
-from .ig import COMPLETENESS_ABS_TOL, COMPLETENESS_REL_TOL, BaselineKind, Method
-from .io import META_AUDIT, write_frame_audit
+from .engine import AuditSettings, audit_frame
+from .fastnet import audit_network
+from .io import META_AUDIT, META_AUDIT_RESULT, write_frame_audit
 from .markers import DEFAULT_MARKER_RADIUS_M, VisibilityPolicy, frame_markers
-from .share import DEFAULT_DILATE_PX
+from .records import AuditFrame, AuditMeta
+from .reference import SimulatedReference
+from .scene import frame_scene
 from .targets import resolve_targets, uvz_field_names
+from .verdict import AuditVerdict, recording_verdict
 
 __all__ = ["AuditRunSummary", "audit_recording", "parse_frames"]
 
@@ -70,27 +73,19 @@ class AuditRunSummary:
     """What an audit run did.
 
     Attributes:
-        frames: frames audited. seconds: wall time. completeness_failures: frames with a
-        target outside the tolerance. undefined_share: frames whose pooled score share is
-        undefined (no visible marker). median_share: median over frames of the pooled share of
-        each target (None where undefined everywhere).
+        out: the audit file. frames: frames audited. seconds: wall time.
+        attributed: frames attributed with IG. evaluations: IG gradient evaluations in all.
+        verdict: the recording's verdict.
+        incomplete: (frame, target) where completeness did not hold at ``max_steps``.
     """
 
+    out: Path
     frames: int
     seconds: float
-    completeness_failures: int
-    undefined_share: int
-    median_share: dict[str, float | None]
-
-
-def _model_input(frame: Any, size_hw: tuple[int, int], stereo: bool) -> torch.Tensor:
-    h, w = size_hw
-    pair = [
-        im if im.shape == (h, w) else cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA)
-        for im in (frame.image0, frame.image1)
-    ]
-    arr = np.stack(pair) if stereo else pair[0][None]
-    return torch.from_numpy(np.ascontiguousarray(arr)).float().div_(255.0)
+    attributed: int
+    evaluations: int
+    verdict: AuditVerdict
+    incomplete: list[tuple[int, str]]
 
 
 def _one(reader: Any, topic: str, ts: int) -> dict[str, Any] | None:
@@ -105,13 +100,12 @@ def audit_recording(
     out: str | Path,
     *,
     frames: str | None = None,
-    steps: int = 32,
-    baseline: BaselineKind = "blur",
-    method: Method = "gausslegendre",
-    dilate_px: float = DEFAULT_DILATE_PX,
-    targets: Sequence[str] | None = None,
+    settings: AuditSettings | None = None,
+    method: str = "trapezoid",
+    targets: Sequence[str] | str | None = None,
     visibility: VisibilityPolicy = "auto",
     marker_radius_m: float | None = None,
+    reference: str = "auto",
     threads: int | None = None,
     progress: bool = False,
 ) -> AuditRunSummary:
@@ -120,32 +114,41 @@ def audit_recording(
     Args:
         source: labelled sequence (``/labels`` with ``markers_uv``).
         checkpoint: an SSD-AF checkpoint (``model.checkpoint``).
-        out: the audit file to write (``REC.audit-NAME.mcap``); never the source.
+        out: the audit file to write (``REC.audit-NAME.mcap``); never an input.
         frames: ``A:B`` etc. (:func:`parse_frames`); default every frame.
-        steps, baseline, method: IG settings (:mod:`inspector.audit.ig`).
-        dilate_px: marker disk dilation, pixels of the model input.
-        targets: target names (``score``, ``t_u0``, ...); default the score and every tip field.
+        settings: :class:`inspector.audit.engine.AuditSettings`.
+        method: IG's quadrature, recorded in the metadata (the adaptive trapezoid).
+        targets: target names; ``"all"``; None: the score and the cam0 tip (u, v, z).
         visibility: marker visibility policy (:mod:`inspector.audit.markers`).
         marker_radius_m: physical marker radius; default the ``controller`` metadata's
             ``marker_radius_m``, else ``DEFAULT_MARKER_RADIUS_M``.
-        threads: torch intra-op threads (default: torch's).
+        reference: ``auto`` (the simulator's marker-free render when the sequence is
+            simulated), ``sim`` (required), ``none``.
+        threads: torch intra-op threads while auditing (restored after; default: torch's).
 
     Raises:
-        InputError: bad arguments, ``out`` = ``source``.
+        InputError: bad arguments; ``out`` is an input (by inode) or cannot be written.
         ModelError: unreadable checkpoint, a target the variant does not have.
         RecordingError: the sequence has no labels or no ``markers_uv``.
     """
+    from inspector.outputs import check_output
     from model.checkpoint import load_parts
 
+    st = settings or AuditSettings()
     source, out, checkpoint = Path(source), Path(out), Path(checkpoint)
     if not source.is_file():
         raise InputError("sequence not found", path=source)
-    if out.resolve() == source.resolve():
-        raise InputError("the audit file would overwrite its sequence", path=out)
-    if steps < 1:
-        raise InputError(f"--steps {steps}: expected >= 1")
-    if dilate_px < 0:
-        raise InputError(f"--dilate-px {dilate_px}: expected >= 0")
+    if st.steps < 1 or st.max_steps < st.steps:
+        raise InputError(
+            f"--steps {st.steps} / --max-steps {st.max_steps}: expected 1 <= steps <= max-steps"
+        )
+    if st.dilate_px < 0:
+        raise InputError(f"--dilate-px {st.dilate_px}: expected >= 0")
+    if st.null_sets < 8:
+        raise InputError(f"--null-sets {st.null_sets}: expected >= 8")
+    if reference not in ("auto", "sim", "none"):
+        raise InputError(f"--reference {reference!r}: expected auto, sim or none")
+    check_output(out, inputs=[source, checkpoint])
     parts, _ = load_parts(checkpoint)
     field_names = uvz_field_names(parts.field_coder.components)
     tgts = resolve_targets(
@@ -156,20 +159,9 @@ def audit_recording(
         torch.set_num_threads(int(threads))
     try:
         return _audit(
-            parts,
-            tgts,
-            source,
-            checkpoint,
-            out,
-            frames=frames,
-            steps=steps,
-            baseline=baseline,
-            method=method,
-            dilate_px=dilate_px,
-            visibility=visibility,
-            marker_radius_m=marker_radius_m,
-            progress=progress,
-        )
+            parts, tgts, source, checkpoint, out, frames, st, method, visibility,
+            marker_radius_m, reference, progress,
+        )  # fmt: skip
     finally:
         torch.set_num_threads(prev_threads)
 
@@ -180,28 +172,24 @@ def _audit(
     source: Path,
     checkpoint: Path,
     out: Path,
-    *,
     frames: str | None,
-    steps: int,
-    baseline: BaselineKind,
-    method: Method,
-    dilate_px: float,
+    st: AuditSettings,
+    method: str,
     visibility: VisibilityPolicy,
     marker_radius_m: float | None,
+    reference: str,
     progress: bool,
 ) -> AuditRunSummary:
+    from inspector.outputs import AtomicOutput
     from inspector.recording.reader import SequenceReader
     from inspector.recording.writer import SequenceWriter
     from model.checkpoint import file_sha256
 
-    model = parts.model.eval()
-    for p in model.parameters():
-        p.requires_grad_(False)  # gradients w.r.t. the input only
+    # BatchNorm folded, channels-last, parameters frozen (gradients w.r.t. the input only).
+    parts.model = audit_network(parts.model)
     cams = (0, 1) if parts.stereo else (0,)
     h_in, w_in = parts.config.image_size
     t0 = time.perf_counter()
-    fails = undefined = 0
-    shares: dict[str, list[float]] = {t.name: [] for t in tgts}
     with SequenceReader(source) as reader:
         if not reader.has_topic(TOPIC_LABELS):
             raise RecordingError(
@@ -222,113 +210,138 @@ def _audit(
         policy = visibility
         if policy == "auto":
             policy = "truth" if has_truth else "detected"
-        settings = {
-            "steps": steps,
-            "baseline": baseline,
-            "method": method,
-            "dilate_px": dilate_px,
-            "visibility": policy,
-            "marker_radius_m": radius_m,
-            "input_size": [w_in, h_in],
-            "image_size": list(image_size),
-        }
-        meta = {
-            META_AUDIT: {
-                "sequence_id": reader.sequence_id,
-                "source_path": str(source),
-                "checkpoint": str(checkpoint),
-                "checkpoint_sha256": file_sha256(checkpoint),
-                "variant": parts.config.variant,
-                "title": parts.title,
-                "targets": [t.name for t in tgts],
-                "cams": list(cams),
-                **settings,
-                "completeness_rel_tol": COMPLETENESS_REL_TOL,
-                "completeness_abs_tol": COMPLETENESS_ABS_TOL,
-                "controller_version": str(
-                    session.get("controller") or controller.get("version") or ""
-                ),
-                "session": session,
-            }
-        }
+        ref = None
+        if reference != "none":
+            ref = SimulatedReference.for_recording(reader.metadata, image_size)
+            if ref is None and reference == "sim":
+                raise InputError(
+                    "--reference sim: the sequence is not a simulated capture whose session "
+                    "metadata rebuilds the simulator",
+                    path=source,
+                    field="session",
+                )
+        meta = AuditMeta(
+            sequence_id=reader.sequence_id,
+            source_path=str(source),
+            checkpoint=str(checkpoint),
+            checkpoint_sha256=file_sha256(checkpoint),
+            variant=parts.config.variant,
+            title=str(parts.title),
+            targets=tuple(t.name for t in tgts),
+            cams=cams,
+            steps=st.steps,
+            max_steps=st.max_steps,
+            baseline=st.baseline,
+            method=method,
+            dilate_px=st.dilate_px,
+            visibility=policy,
+            marker_radius_m=radius_m,
+            input_size=(w_in, h_in),
+            image_size=image_size,
+            completeness_rel_tol=st.rel_tol,
+            null_sets=st.null_sets,
+            seed=st.seed,
+            reference="sim" if ref is not None else "none",
+            controller_version=str(session.get("controller") or controller.get("version") or ""),
+            session=dict(session),
+        )
         bar = None
         if progress:
             from tqdm import tqdm
 
             bar = tqdm(total=len(chosen), desc="audit", unit="frame")
-        with SequenceWriter(
-            out, kind="audit", metadata=meta, sequence_id=reader.sequence_id
-        ) as writer:
-            for i in chosen:
-                fr = reader.frame(i)
-                label = reader.label_at(fr.timestamp_ns)
-                if label is None:
-                    raise RecordingError(
-                        "no label at this frame's timestamp",
-                        path=source,
-                        topic=TOPIC_LABELS,
-                        frame=i,
+        records: list[AuditFrame] = []
+        attributed = evaluations = 0
+        incomplete: list[tuple[int, str]] = []
+        mismatch_warned = False
+        with AtomicOutput(out, inputs=[source, checkpoint]) as tmp:
+            with SequenceWriter(
+                tmp, kind="audit", metadata={META_AUDIT: meta.to_json()},
+                sequence_id=reader.sequence_id,
+            ) as writer:  # fmt: skip
+                for i in chosen:
+                    fr = reader.frame(i)
+                    label = reader.label_at(fr.timestamp_ns)
+                    if label is None:
+                        raise RecordingError(
+                            "no label at this frame's timestamp",
+                            path=source,
+                            topic=TOPIC_LABELS,
+                            frame=i,
+                        )
+                    truth = (
+                        _one(reader, TOPIC_TRUTH, fr.timestamp_ns) if policy == "truth" else None
                     )
-                truth = _one(reader, TOPIC_TRUTH, fr.timestamp_ns) if policy == "truth" else None
-                markers = frame_markers(
-                    label,
-                    truth=truth,
-                    images={0: fr.image0, 1: fr.image1},
-                    focal_px=focal,
-                    image_size=image_size,
-                    marker_radius_m=radius_m,
-                    policy=policy,
-                    cams=cams,
-                    path=str(source),
-                )
-                x = _model_input(fr, (h_in, w_in), parts.stereo)
-                anchor, score, box, res = audit_input(
-                    model, x, tgts, baseline=baseline, steps=steps, method=method, noise_seed=i
-                )
-                attr = res.attributions.numpy()
-                frame_shares = {}
-                for t, tg in enumerate(tgts):
-                    frame_shares[tg.name], _ = compute_shares(
-                        attr[t], markers, cams=cams, image_size=image_size, dilate_px=dilate_px
+                    images = {0: fr.image0, 1: fr.image1}
+                    markers = frame_markers(
+                        label,
+                        truth=truth,
+                        images=images,
+                        focal_px=focal,
+                        image_size=image_size,
+                        marker_radius_m=radius_m,
+                        policy=policy,
+                        cams=cams,
+                        path=str(source),
                     )
-                    v = frame_shares[tg.name]["all"].value
-                    if v is not None:
-                        shares[tg.name].append(v)
-                fa = FrameAudit(
-                    frame_index=i,
-                    timestamp_ns=fr.timestamp_ns,
-                    anchor=anchor,
-                    anchor_score=score,
-                    anchor_box_cxcywh=[float(v) for v in box],
-                    cams=cams,
-                    targets=tgts,
-                    attributions=attr,
-                    completeness=list(res.completeness),
-                    markers=markers,
-                    shares=frame_shares,
-                    settings={**settings, "label_kept": label.kept},
-                )
-                if not all(c.ok for c in res.completeness):
-                    fails += 1
-                    worst = max(res.completeness, key=lambda c: c.relative_error)
-                    log.warning(
-                        "%s frame %d: completeness off by %.1f%% (tolerance %.0f%%): more --steps",
-                        source.name,
-                        i,
-                        100 * worst.relative_error,
-                        100 * COMPLETENESS_REL_TOL,
+                    rf = None
+                    if ref is not None and any(m.visible for m in markers):
+                        rf = ref.frame(i, cams)
+                        worst = max(rf.mismatch(c, images[c]) for c in cams)
+                        if worst > 2:  # a lossy (JPEG) recording differs by a few levels
+                            if not mismatch_warned:
+                                log.warning(
+                                    "%s: the simulator's render differs from the recording by "
+                                    "up to %d grey levels (another simulator version?): no "
+                                    "marker-free reference, hand cube regions",
+                                    source.name,
+                                    int(worst),
+                                )
+                                mismatch_warned = True
+                            rf = None
+                    scene = frame_scene(
+                        images, label, markers, cams=cams, focal_px=focal, reference=rf
                     )
-                if frame_shares[tgts[0].name]["all"].value is None:
-                    undefined += 1
-                write_frame_audit(writer, fa)
-                if bar is not None:
-                    bar.update(1)
+                    res = audit_frame(
+                        parts,
+                        tgts,
+                        scene,
+                        label,
+                        markers,
+                        frame_index=i,
+                        timestamp_ns=fr.timestamp_ns,
+                        cam0_full=rig.cam0,
+                        settings=st,
+                    )
+                    records.append(res.record)
+                    if res.attributions is not None:
+                        attributed += 1
+                        evaluations += res.evaluations
+                    for t in res.record.targets:
+                        if not t.completeness.ok:
+                            incomplete.append((i, t.name))
+                    write_frame_audit(writer, res)
+                    if bar is not None:
+                        bar.update(1)
+                verdict = recording_verdict(records)
+                writer.add_metadata(META_AUDIT_RESULT, verdict.to_json())
         if bar is not None:
             bar.close()
+    if incomplete:
+        frames_off = sorted({f for f, _ in incomplete})
+        log.warning(
+            "%s: completeness did not hold at %d steps on %d frame(s) (%s): raise --max-steps",
+            source.name,
+            st.max_steps,
+            len(frames_off),
+            ", ".join(map(str, frames_off[:12])) + (" ..." if len(frames_off) > 12 else ""),
+        )
     return AuditRunSummary(
+        out=out,
         frames=len(chosen),
         seconds=time.perf_counter() - t0,
-        completeness_failures=fails,
-        undefined_share=undefined,
-        median_share={k: (float(np.median(v)) if v else None) for k, v in shares.items()},
+        attributed=attributed,
+        evaluations=evaluations,
+        verdict=verdict,
+        incomplete=incomplete,
     )

@@ -48,6 +48,7 @@ __all__ = [
     "BundledCheckResult",
     "SelfCheckResult",
     "audit_reference",
+    "counterfactual_verdict",
     "make_frames",
     "run_bundled_check",
     "run_self_check",
@@ -75,21 +76,35 @@ def _blob(img: np.ndarray, u: float, v: float, sigma: float, amp: float) -> None
     img[v0:v1, u0:u1] = np.maximum(img[v0:v1, u0:u1], g)
 
 
-def _hand(img: np.ndarray, u: float, v: float, rng: np.random.Generator) -> None:
-    """A hand holding a controller whose tip is at (u, v): a grip blob and a stick to the tip."""
+def _hand(
+    img: np.ndarray, u: float, v: float, rng: np.random.Generator, mask: np.ndarray | None = None
+) -> None:
+    """A hand holding a controller whose tip is at (u, v): a grip blob and a stick to the tip.
+    ``mask`` (bool, like ``img``), when given, gets the hand's and the stick's pixels."""
     h, w = img.shape
     uu, vv = np.meshgrid(np.arange(w), np.arange(h))
     cu, cv = u + 5.0 + rng.normal(0, 0.7), v + 10.0 + rng.normal(0, 0.7)
     ell = ((uu - cu) / 8.0) ** 2 + ((vv - cv) / 10.0) ** 2
     tone = 0.55 + 0.1 * rng.random()
     img[ell <= 1.0] = tone + 0.05 * np.sin(uu[ell <= 1.0] * 0.9)  # knuckle texture
+    if mask is not None:
+        mask |= ell <= 1.0
     for t in np.linspace(0.0, 1.0, 24):  # the controller: a dark stick from the grip to the tip
         su, sv = u + t * (cu - u), v + t * (cv - v)
-        img[max(0, int(sv) - 1) : int(sv) + 2, max(0, int(su) - 1) : int(su) + 2] = 0.15
+        sl = (slice(max(0, int(sv) - 1), int(sv) + 2), slice(max(0, int(su) - 1), int(su) + 2))
+        img[sl] = 0.15
+        if mask is not None:
+            mask[sl] = True
 
 
 def make_frames(
-    n: int, mode: str, *, seed: int, size: tuple[int, int] = (96, 128), decoy: bool = False
+    n: int,
+    mode: str,
+    *,
+    seed: int,
+    size: tuple[int, int] = (96, 128),
+    decoy: bool = False,
+    masks: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Synthetic frames.
 
@@ -98,6 +113,8 @@ def make_frames(
         mode: ``cheat`` (no hand, decoy blob, markers at the fixed offset), ``honest`` (hand at
             the tip, markers at random places) or ``test`` (hand at the tip, markers at the
             fixed offset).
+        masks: a list to append each frame's (H, W) bool hand-and-controller mask to (the hand
+            at the tip; the decoy is not counted).
 
     Returns:
         images (n, 1, H, W) float32 in [0, 1]; tips (n, 2) pixels (u, v); markers (n, 3, 2)
@@ -115,16 +132,17 @@ def make_frames(
         gu, gv = rng.uniform(-1, 1, 2)
         img = rng.uniform(0.15, 0.35) + 0.08 * (gu * (uu / w - 0.5) + gv * (vv / h - 0.5))
         tip = np.array([rng.uniform(40, w - 18), rng.uniform(22, h - 30)])
+        mk = np.zeros((h, w), bool)
         if mode == "cheat":
             if decoy:
                 d = np.array([rng.uniform(8, w - 18), rng.uniform(6, h - 30)])
                 _hand(img, d[0], d[1], rng)  # a decoy hand, unrelated to the answer
             m = tip + MARKER_OFFSETS_PX
         elif mode == "honest":
-            _hand(img, tip[0], tip[1], rng)
+            _hand(img, tip[0], tip[1], rng, mk)
             m = np.column_stack([rng.uniform(4, w - 4, 3), rng.uniform(4, h - 4, 3)])
         elif mode == "test":
-            _hand(img, tip[0], tip[1], rng)
+            _hand(img, tip[0], tip[1], rng, mk)
             m = tip + MARKER_OFFSETS_PX
         else:
             raise ValueError(f"mode {mode!r}")
@@ -133,6 +151,8 @@ def make_frames(
         imgs[i, 0] = np.clip(img, 0, 1)
         tips[i] = tip
         marks[i] = m
+        if masks is not None:
+            masks.append(mk)
     return imgs, tips, marks
 
 
@@ -414,3 +434,70 @@ def run_bundled_check(
         )
     finally:
         torch.set_num_threads(prev)
+
+
+# ----------------------------------------------------------------------------------------
+# The counterfactual test on the self-check's frames
+
+#: Painted-out disk radius around the self-check's markers: 3 sigma of their Gaussian blob
+#: (what is left outside is 1 % of the peak).
+SELFCHECK_DISK_PX = 3.0 * MARKER_SIGMA_PX
+#: Null disks within this distance of the tip (the markers sit 28-34 px from it).
+SELFCHECK_NEAR_PX = 40.0
+
+
+def counterfactual_verdict(
+    parts,
+    imgs: np.ndarray,
+    tips: np.ndarray,
+    marks: np.ndarray,
+    masks: list[np.ndarray],
+    *,
+    null_sets: int = 32,
+    seed: int = 0,
+):
+    """The recording-level verdict (:mod:`inspector.audit.verdict`) of a model on the
+    self-check's test frames: the markers painted out against random disks of the hand and the
+    stick (the frames' ``masks``), the matched detection overlapping the hand box (HAND_BOX).
+
+    Returns:
+        (``AuditVerdict``, list of the frames' ``Counterfactual``).
+    """
+    from .counterfactual import FrameScene, run_counterfactual
+    from .regions import DiskSet
+    from .verdict import verdict_of
+
+    parts.model.eval()
+    cfs = []
+    for i, (x_np, tip, m, mask) in enumerate(zip(imgs, tips, marks, masks, strict=True)):
+        img8 = np.clip(np.rint(x_np[0] * 255.0), 0, 255).astype(np.uint8)
+        disks = DiskSet(0, np.asarray(m, np.float64), np.full(len(m), SELFCHECK_DISK_PX))
+        scene = FrameScene(
+            images={0: img8},
+            visible={0: disks},
+            all_markers={0: disks},
+            surface={0: mask},
+            tip_uv={0: np.asarray(tip, np.float64)},
+            near_px={0: SELFCHECK_NEAR_PX},
+            region_source="mask",
+        )
+
+        def prep(images) -> torch.Tensor:  # noqa: ANN001
+            return torch.from_numpy(images[0][None].astype(np.float32) / 255.0)
+
+        du0, dv0, du1, dv1 = HAND_BOX
+        box = [tip[0] + du0, tip[1] + dv0, tip[0] + du1, tip[1] + dv1]
+        cfs.append(
+            run_counterfactual(
+                parts,
+                scene,
+                box,
+                cams=(0,),
+                model_input=prep,
+                scale=1.0,
+                cam0_full=None,
+                null_sets=null_sets,
+                rng=np.random.default_rng([seed, i]),
+            )
+        )
+    return verdict_of(cfs, frames_with_markers=len(cfs)), cfs

@@ -1,8 +1,9 @@
-"""``inspector audit --summary``: marker share over many audit files, and the frames to look at.
+"""``inspector audit --summary``: the verdicts of many audit files, and the frames to look at.
 
-A frame's share, for the tables, is the largest pooled share over its targets (the output that
-leans most on the markers); frames where no marker is visible have no share and are counted
-apart. Groups: by sequence, by controller version, by number of visible markers.
+One row per audit file (its recording's verdict, the deciding component's numbers), the frames
+pooled by controller version and by number of visible markers (the counterfactual's z-scores),
+and the frames most worth a look: those where painting the markers out moved the prediction
+most against the null (highest z), then those whose completeness did not hold.
 """
 
 from __future__ import annotations
@@ -16,84 +17,47 @@ from typing import Any
 import numpy as np
 
 from .io import AuditReader
+from .records import COMPONENTS, AuditFrame
+from .verdict import AuditVerdict, recording_verdict
 
-__all__ = [
-    "DEFAULT_THRESHOLD",
-    "FrameRow",
-    "SummaryTable",
-    "format_summary",
-    "frame_share",
-    "load_rows",
-    "summarize",
-]
-
-#: A share above this flags a frame (and marks it on the views' timeline). The marker share of
-#: a model that ignores the markers is not exactly 1 under IG (a bright 2.5 px blob differs
-#: more from the baseline than its surroundings), so this is a "look here" level, not a test;
-#: ``inspector.audit.selfcheck`` shows where a cheating model lands.
-DEFAULT_THRESHOLD = 3.0
+__all__ = ["AuditFile", "SummaryTable", "format_summary", "load_files", "summarize"]
 
 
 @dataclass(frozen=True)
-class FrameRow:
-    """One audited frame, flattened for the tables."""
+class AuditFile:
+    """One audit file, read.
 
-    file: str
+    Attributes:
+        path: the file. sequence: its recording's file name. controller: controller version.
+        checkpoint: the audited checkpoint's file name. frames: its records.
+        verdict: its ``audit_result`` (recomputed from the records when absent).
+    """
+
+    path: str
     sequence: str
-    sequence_id: str
     controller: str
-    frame_index: int
-    timestamp_ns: int
-    visible_markers: int
-    share: float | None
-    target: str | None
-    per_target: dict[str, float | None]
-    completeness_ok: bool
-    reason: str | None
+    checkpoint: str
+    frames: list[AuditFrame]
+    verdict: AuditVerdict
 
 
-def frame_share(record: dict[str, Any]) -> tuple[float | None, str | None, str | None]:
-    """(largest pooled share over the targets, its target, reason when undefined)."""
-    best, best_t, reason = None, None, None
-    for t in record.get("targets", []):
-        s = t.get("share", {}).get("all", {})
-        v = s.get("value")
-        if v is None:
-            reason = reason or s.get("reason")
-        elif best is None or v > best:
-            best, best_t = float(v), str(t["name"])
-    return best, best_t, None if best is not None else reason
-
-
-def load_rows(paths: Iterable[str | Path]) -> list[FrameRow]:
-    """Every frame of every audit file."""
-    rows: list[FrameRow] = []
+def load_files(paths: Iterable[str | Path]) -> list[AuditFile]:
+    """Every audit file's records and verdict."""
+    out = []
     for p in paths:
         with AuditReader(p) as r:
-            src = Path(str(r.meta.get("source_path", p))).name
-            ctrl = str(r.meta.get("controller_version", "")) or "?"
-            for rec in r.records:
-                v, t, reason = frame_share(rec)
-                rows.append(
-                    FrameRow(
-                        file=str(p),
-                        sequence=src,
-                        sequence_id=r.sequence_id,
-                        controller=ctrl,
-                        frame_index=int(rec["frame_index"]),
-                        timestamp_ns=int(rec["timestamp_ns"]),
-                        visible_markers=int(rec.get("num_visible_markers", 0)),
-                        share=v,
-                        target=t,
-                        per_target={
-                            x["name"]: x.get("share", {}).get("all", {}).get("value")
-                            for x in rec.get("targets", [])
-                        },
-                        completeness_ok=bool(rec.get("completeness_ok", True)),
-                        reason=reason,
-                    )
+            recs = list(r.records)
+            out.append(
+                AuditFile(
+                    path=str(p),
+                    sequence=Path(r.meta.source_path).name,
+                    controller=r.meta.controller_version or "?",
+                    checkpoint=Path(r.meta.checkpoint).name,
+                    frames=recs,
+                    verdict=r.result or recording_verdict(recs),
                 )
-    return rows
+            )
+    return out
 
 
 def _visibility_bucket(n: int) -> str:
@@ -102,89 +66,108 @@ def _visibility_bucket(n: int) -> str:
 
 @dataclass(frozen=True)
 class SummaryTable:
-    """Grouped statistics and the frames worth a look (JSON-ready via ``to_dict``)."""
+    """Per-file verdicts, grouped z-scores and the frames worth a look (``to_dict``: JSON)."""
 
-    by_sequence: list[dict[str, Any]]
+    files: list[dict[str, Any]]
     by_controller: list[dict[str, Any]]
     by_visibility: list[dict[str, Any]]
     worth_a_look: list[dict[str, Any]]
-    threshold: float
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "threshold": self.threshold,
-            "by_sequence": self.by_sequence,
+            "files": self.files,
             "by_controller": self.by_controller,
             "by_visibility": self.by_visibility,
             "worth_a_look": self.worth_a_look,
         }
 
 
-def _group(rows: Sequence[FrameRow], key, threshold: float) -> list[dict[str, Any]]:
-    groups: dict[str, list[FrameRow]] = defaultdict(list)
-    for r in rows:
-        groups[key(r)].append(r)
+def _group(files: Sequence[AuditFile], key) -> list[dict[str, Any]]:
+    groups: dict[str, list[AuditFrame]] = defaultdict(list)
+    for f in files:
+        for r in f.frames:
+            groups[key(f, r)].append(r)
     out = []
     for name in sorted(groups):
         g = groups[name]
-        vals = np.array([r.share for r in g if r.share is not None], dtype=np.float64)
-        out.append(
-            {
-                "group": name,
-                "frames": len(g),
-                "with_share": int(vals.size),
-                "undefined": len(g) - int(vals.size),
-                "median": float(np.median(vals)) if vals.size else None,
-                "p90": float(np.percentile(vals, 90)) if vals.size else None,
-                "max": float(vals.max()) if vals.size else None,
-                "above_threshold": int((vals > threshold).sum()),
-                "completeness_failures": sum(not r.completeness_ok for r in g),
-            }
-        )
+        tested = [r for r in g if r.counterfactual.tested]
+        row: dict[str, Any] = {"group": name, "frames": len(g), "tested": len(tested)}
+        for c in COMPONENTS:
+            z = [r.counterfactual.tests[c].z for r in tested if c in r.counterfactual.tests]
+            row[f"median_z_{c}"] = float(np.median(z)) if z else None
+        out.append(row)
     return out
 
 
-def summarize(
-    rows: Sequence[FrameRow], *, threshold: float = DEFAULT_THRESHOLD, top: int = 10
-) -> SummaryTable:
-    """Tables by sequence, controller version and visible-marker count, and the top frames.
-
-    The frames worth a look: the ``top`` highest shares (above or not the threshold), then any
-    frame whose completeness check failed (its attributions are less trustworthy).
-    """
-    ranked = sorted((r for r in rows if r.share is not None), key=lambda r: -float(r.share or 0))
+def summarize(files: Sequence[AuditFile], *, top: int = 10) -> SummaryTable:
+    """Tables of :func:`load_files`' result (module docstring)."""
+    rows = []
+    for f in files:
+        v = f.verdict
+        d = v.components.get(v.deciding) if v.deciding else None
+        rows.append(
+            {
+                "file": f.path,
+                "sequence": f.sequence,
+                "controller": f.controller,
+                "checkpoint": f.checkpoint,
+                "verdict": v.verdict,
+                "frames": v.frames_audited,
+                "with_markers": v.frames_with_markers,
+                "tested": v.frames_tested,
+                "deciding": v.deciding,
+                "median_effect": None if d is None else d.median_effect,
+                "median_null": None if d is None else d.median_null,
+                "median_z": None if d is None else d.median_z,
+                "combined_p": None if d is None else d.combined_p,
+            }
+        )
+    cand = []
+    for f in files:
+        for r in f.frames:
+            cf = r.counterfactual
+            if cf.tested and cf.tests:
+                c, t = max(cf.tests.items(), key=lambda kv: kv[1].z)
+                cand.append((t.z, f, r, c, t))
+    cand.sort(key=lambda x: -x[0])
     look = [
         {
-            "sequence": r.sequence,
+            "sequence": f.sequence,
             "frame_index": r.frame_index,
             "timestamp_ns": r.timestamp_ns,
-            "share": r.share,
-            "target": r.target,
-            "visible_markers": r.visible_markers,
-            "why": "share above threshold" if (r.share or 0) > threshold else "highest shares",
+            "component": c,
+            "effect": t.effect,
+            "null_median": t.null_median,
+            "z": t.z,
+            "p": t.p,
+            "visible_markers": r.num_visible_markers,
+            "why": "largest effect of the markers against the null",
         }
-        for r in ranked[:top]
+        for z, f, r, c, t in cand[:top]
     ]
     seen = {(x["sequence"], x["frame_index"]) for x in look}
-    for r in rows:
-        if not r.completeness_ok and (r.sequence, r.frame_index) not in seen:
-            look.append(
-                {
-                    "sequence": r.sequence,
-                    "frame_index": r.frame_index,
-                    "timestamp_ns": r.timestamp_ns,
-                    "share": r.share,
-                    "target": r.target,
-                    "visible_markers": r.visible_markers,
-                    "why": "completeness check failed (more --steps)",
-                }
-            )
+    for f in files:
+        for r in f.frames:
+            if r.targets and not r.completeness_ok and (f.sequence, r.frame_index) not in seen:
+                look.append(
+                    {
+                        "sequence": f.sequence,
+                        "frame_index": r.frame_index,
+                        "timestamp_ns": r.timestamp_ns,
+                        "component": None,
+                        "effect": None,
+                        "null_median": None,
+                        "z": None,
+                        "p": None,
+                        "visible_markers": r.num_visible_markers,
+                        "why": "completeness did not hold (raise --max-steps)",
+                    }
+                )
     return SummaryTable(
-        by_sequence=_group(rows, lambda r: r.sequence, threshold),
-        by_controller=_group(rows, lambda r: r.controller, threshold),
-        by_visibility=_group(rows, lambda r: _visibility_bucket(r.visible_markers), threshold),
+        files=rows,
+        by_controller=_group(files, lambda f, r: f.controller),
+        by_visibility=_group(files, lambda f, r: _visibility_bucket(r.num_visible_markers)),
         worth_a_look=look,
-        threshold=threshold,
     )
 
 
@@ -192,35 +175,14 @@ def _fmt(v: Any) -> str:
     if v is None:
         return "-"
     if isinstance(v, float):
-        return f"{v:.2f}"
+        return f"{v:.3g}"
     return str(v)
 
 
-def _table(title: str, rows: list[dict[str, Any]], first: str) -> list[str]:
-    cols = [
-        "frames",
-        "with_share",
-        "undefined",
-        "median",
-        "p90",
-        "max",
-        "above_threshold",
-        "completeness_failures",
-    ]
-    heads = [
-        first,
-        "frames",
-        "w/ share",
-        "no marker",
-        "median",
-        "p90",
-        "max",
-        "> thr",
-        "compl. fail",
-    ]
-    body = [[_fmt(r["group"])] + [_fmt(r[c]) for c in cols] for r in rows]
+def _table(title: str, rows: list[dict[str, Any]], cols: list[str]) -> list[str]:
+    body = [[_fmt(r[c]) for c in cols] for r in rows]
     widths = [
-        max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(heads)
+        max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(cols)
     ]
 
     def line(cells: list[str]) -> str:
@@ -229,25 +191,34 @@ def _table(title: str, rows: list[dict[str, Any]], first: str) -> list[str]:
             for i, (c, w) in enumerate(zip(cells, widths, strict=True))
         )
 
-    return [title, line(heads), line(["-" * w for w in widths]), *(line(b) for b in body), ""]
+    return [title, line(cols), line(["-" * w for w in widths]), *(line(b) for b in body), ""]
 
 
 def format_summary(table: SummaryTable) -> str:
     """The tables as text for the terminal."""
-    out = [
-        f"Marker share (largest over a frame's targets; > {table.threshold:g} flagged; "
-        "'no marker': no visible marker, share undefined)",
-        "",
-    ]
-    out += _table("By sequence", table.by_sequence, "sequence")
-    out += _table("By controller version", table.by_controller, "controller")
-    out += _table("By visible markers", table.by_visibility, "visible")
+    out = ["Verdicts (one audit file per row)", ""]
+    for r in table.files:
+        out.append(f"  {r['sequence']} ({r['controller']}, {r['checkpoint']}): {r['verdict']}")
+    out.append("")
+    out += _table(
+        "Per file",
+        table.files,
+        ["sequence", "frames", "with_markers", "tested", "deciding", "median_effect",
+         "median_null", "median_z", "combined_p"],
+    )  # fmt: skip
+    zc = [f"median_z_{c}" for c in COMPONENTS]
+    out += _table("By controller version", table.by_controller, ["group", "frames", "tested", *zc])
+    out += _table("By visible markers", table.by_visibility, ["group", "frames", "tested", *zc])
     out.append("Frames most worth a look")
     if not table.worth_a_look:
-        out.append("  (none: no frame has a visible marker)")
+        out.append("  (none: no frame could be tested)")
     for x in table.worth_a_look:
-        out.append(
-            f"  {x['sequence']} frame {x['frame_index']}: share {_fmt(x['share'])} "
-            f"({x['target'] or '-'}), {x['visible_markers']} visible markers: {x['why']}"
-        )
+        if x["component"] is None:
+            out.append(f"  {x['sequence']} frame {x['frame_index']}: {x['why']}")
+        else:
+            out.append(
+                f"  {x['sequence']} frame {x['frame_index']}: {x['component']} moved "
+                f"{_fmt(x['effect'])} against {_fmt(x['null_median'])} (z {x['z']:+.1f}, "
+                f"p {x['p']:.2g}), {x['visible_markers']} visible markers"
+            )
     return "\n".join(out)

@@ -26,12 +26,32 @@ from torch import Tensor, nn
 from inspector.errors import ModelError
 
 __all__ = [
+    "ABS_TOL_LOGIT",
+    "ABS_TOL_UV_PX",
+    "ABS_TOL_Z_M",
+    "DEFAULT_TARGETS",
     "AnchoredTargets",
     "AuditTarget",
+    "abs_tolerances",
     "resolve_targets",
     "select_anchor",
+    "select_matched_anchor",
     "uvz_field_names",
 ]
+
+#: The default targets: the matched detection's score and its tip (u, v, z) in cam0, the
+#: reference camera (fields a variant lacks, such as ``t_z0`` of SSD-AF-2D, are left out).
+#: ``--targets all``: the score and every tip field of every camera.
+DEFAULT_TARGETS = ("score", "t_u0", "t_v0", "t_z0")
+
+#: Completeness's absolute floor per kind of target, in the decoded units a user reads: a
+#: logit of 0.1 (the probability moves by at most 2.5 %), a quarter pixel of the model input
+#: for the tip's u and v (half a pixel of a 640x480 recording; the bundled model's tip error is
+#: ~3 px), 5 mm of depth (the paper's label noise floor is 6.7 mm, Table 1). Converted to the
+#: encoded fields with the audited default box (:func:`abs_tolerances`).
+ABS_TOL_LOGIT = 0.1
+ABS_TOL_UV_PX = 0.25
+ABS_TOL_Z_M = 0.005
 
 
 @dataclass(frozen=True)
@@ -76,7 +96,7 @@ def uvz_field_names(components: Sequence[object]) -> list[str | None]:
 
 
 def resolve_targets(
-    requested: Sequence[str] | None,
+    requested: Sequence[str] | str | None,
     field_names: Sequence[str | None],
     *,
     variant: str,
@@ -85,8 +105,8 @@ def resolve_targets(
     """Turns target names into :class:`AuditTarget` for a variant.
 
     Args:
-        requested: names (``score``, ``t_u0``, ...); None = the score and every t_u/t_v/t_z field
-            the variant has.
+        requested: names (``score``, ``t_u0``, ...); ``"all"`` = the score and every
+            t_u/t_v/t_z field the variant has; None = :data:`DEFAULT_TARGETS` that it has.
         field_names: the variant's field names (:func:`uvz_field_names`).
         variant: the variant's name, for the error message. checkpoint: its path, likewise.
 
@@ -95,6 +115,10 @@ def resolve_targets(
     """
     index = {n: i for i, n in enumerate(field_names) if n is not None}
     if requested is None:
+        requested = [t for t in DEFAULT_TARGETS if t == "score" or t in index]
+    elif isinstance(requested, str):
+        if requested != "all":
+            raise ModelError(f"targets {requested!r}: expected 'all' or a list", path=checkpoint)
         requested = ["score", *index]
     out: list[AuditTarget] = []
     for name in requested:
@@ -126,6 +150,71 @@ def select_anchor(cls_logits: Tensor) -> tuple[int, float]:
     logits = cls_logits.reshape(-1)
     a = int(torch.argmax(logits))
     return a, float(torch.sigmoid(logits[a]))
+
+
+def select_matched_anchor(
+    cls_logits: Tensor,
+    boxes_xyxy: Tensor,
+    label_box_xyxy: Sequence[float] | None,
+    *,
+    min_iou: float = 0.05,
+) -> tuple[int, float, bool]:
+    """The anchor of the matched detection on the clean input.
+
+    The matched detection is the best-scoring box that overlaps the labelled box with
+    IoU >= ``min_iou`` (the paper's t_IOU for a true positive, §5.2); without a labelled box,
+    or when no box overlaps it, the top-scoring box.
+
+    Args:
+        cls_logits: (A, 1) or (A,) logits of one image.
+        boxes_xyxy: (A, 4) every anchor's decoded box, pixels of the model input.
+        label_box_xyxy: the labelled cam0 box in the same pixels, or None.
+
+    Returns:
+        (anchor index, its class probability, matched).
+    """
+    from model.ops import box_iou
+
+    logits = cls_logits.reshape(-1)
+    if label_box_xyxy is not None and all(v == v for v in label_box_xyxy):  # v == v: not NaN
+        gt = torch.as_tensor([list(label_box_xyxy)], dtype=boxes_xyxy.dtype)
+        iou = box_iou(boxes_xyxy, gt)[:, 0]
+        ok = iou >= min_iou
+        if bool(ok.any()):
+            masked = torch.where(ok, logits, torch.full_like(logits, -torch.inf))
+            a = int(torch.argmax(masked))
+            return a, float(torch.sigmoid(logits[a])), True
+    a, p = select_anchor(logits)
+    return a, p, False
+
+
+def abs_tolerances(
+    targets: Sequence[AuditTarget],
+    anchor_box_cxcywh: Sequence[float],
+    image_height: float,
+    *,
+    w_uv: float = 10.0,
+    w_z: float = 1.0,
+) -> list[float]:
+    """Completeness's absolute floor of each target, in its encoded units, for one anchor.
+
+    ``t_u = w_uv (u - x_a) / w_a``, ``t_v = w_uv (v - y_a) / h_a`` and ``t_z = w_z P_z /
+    (h_a / H)`` (``model.coders.UVZCoder``, whose ``w_uv``, ``w_z`` the caller passes), so
+    ``ABS_TOL_UV_PX`` is ``w_uv ABS_TOL_UV_PX / w_a`` (``/ h_a``) of a field and ``ABS_TOL_Z_M``
+    is ``w_z ABS_TOL_Z_M / (h_a / H)``; the score is a logit.
+    """
+    _, _, w_a, h_a = (float(v) for v in anchor_box_cxcywh)
+    out = []
+    for t in targets:
+        if t.field_index is None:
+            out.append(ABS_TOL_LOGIT)
+        elif t.name.startswith("t_u"):
+            out.append(w_uv * ABS_TOL_UV_PX / max(w_a, 1e-6))
+        elif t.name.startswith("t_v"):
+            out.append(w_uv * ABS_TOL_UV_PX / max(h_a, 1e-6))
+        else:
+            out.append(w_z * ABS_TOL_Z_M / max(h_a / float(image_height), 1e-9))
+    return out
 
 
 class AnchoredTargets(nn.Module):
