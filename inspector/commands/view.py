@@ -76,8 +76,9 @@ def _configure_view(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="AUDIT.mcap",
-        help="integrated-gradients audit of this sequence (inspector audit): heatmaps over the "
-        "images, marker share over time",
+        help="marker audit of this sequence (inspector audit): the verdict, the markers' effect "
+        "against its null over time, IG heatmaps over the images, the images with the markers "
+        "painted out",
     )
     parser.add_argument("--frames", metavar="A:B", help="frame range (Python slice, e.g. 100:400)")
     parser.add_argument("--every", type=int, default=1, metavar="N", help="log every N-th frame")
@@ -115,34 +116,52 @@ def _open_source(stack: ExitStack, recording: Path, preds: list[Path]):  # noqa:
     return SequenceSource(seq, pred_readers, anchor_matchers=matchers)
 
 
-def _open_audit(stack: ExitStack, path: Path, source):  # noqa: ANN001, ANN202
-    from inspector.audit.io import AuditReader
+def _open_audit(stack: ExitStack, path: Path, source, preds: list[Path]):  # noqa: ANN001, ANN202
+    """The audit file, refused when it is of another recording or of another model than the
+    predictions shown (``inspector.audit.io.check_audit_matches``)."""
+    from inspector.audit.io import AuditReader, check_audit_matches
+    from inspector.recording import SequenceReader
 
     if not path.exists():
         raise InputError("no such file", path=path)
     audit = stack.enter_context(AuditReader(path))
-    if audit.sequence_id != source.sequence.sequence_id:
-        raise InputError(
-            f"audit is of sequence {audit.sequence_id}, not {source.sequence.sequence_id} "
-            f"({source.sequence.path.name})",
-            path=path,
-        )
+    shas, names = None, []
+    if preds:
+        shas = []
+        for p in preds:
+            with SequenceReader(p) as r:
+                meta = r.metadata.get("prediction") or {}
+            shas.append(str(meta.get("checkpoint_sha256", "")))
+            names.append(Path(str(meta.get("checkpoint", p.name))).name)
+    check_audit_matches(
+        audit,
+        sequence_id=source.sequence.sequence_id,
+        sequence_path=source.sequence.path,
+        checkpoint_sha256=shas,
+        checkpoint_names=names,
+    )
     return audit
 
 
 def _log_audit(rec, audit, source, start: int, stop: int) -> None:  # noqa: ANN001
     """Logs an audit's frames within [start, stop) on the view's timelines."""
-    from inspector.audit.summary import DEFAULT_THRESHOLD
     from inspector.views.audit_rerun import log_audit_frame, log_audit_static
 
-    threshold = float(audit.meta.get("threshold", DEFAULT_THRESHOLD))
-    log_audit_static(rec, audit.targets, threshold=threshold, meta=audit.meta)
+    log_audit_static(rec, audit.meta, audit.result)
     ts = source.timestamps_ns
     t0, t_end = int(ts[start]), int(ts[stop - 1])
     for record in audit.records:
-        t = int(record["timestamp_ns"])
+        t = int(record.timestamp_ns)
         if t0 <= t <= t_end:
-            log_audit_frame(rec, record, audit.maps(t).maps, t0_ns=t0, threshold=threshold)
+            fr = source.sequence.frame(record.frame_index)
+            log_audit_frame(
+                rec,
+                record,
+                audit.maps(t).maps,
+                t0_ns=t0,
+                images={0: fr.image0, 1: fr.image1},
+                image_size=audit.meta.image_size,
+            )
 
 
 def _wait_for_ctrl_c(message: str) -> None:
@@ -169,7 +188,7 @@ def run_view(args: argparse.Namespace) -> int:
     with ExitStack() as stack:
         source = _open_source(stack, args.recording, args.pred)
         start, stop = parse_frame_range(args.frames, source.num_frames)
-        audits = [_open_audit(stack, p, source) for p in getattr(args, "audit", [])]
+        audits = [_open_audit(stack, p, source, args.pred) for p in getattr(args, "audit", [])]
         rectified = not args.no_rectified
         blueprint = default_blueprint(source.sources, rectified=rectified, audit=bool(audits))
         rec = rr.RecordingStream("hmd-inspector", recording_id=source.sequence.sequence_id)
@@ -234,8 +253,8 @@ def _configure_serve(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="AUDIT.mcap",
-        help="integrated-gradients audit of this sequence (inspector audit): heatmap over the "
-        "images, marker share over time, flagged frames",
+        help="marker audit of this sequence (inspector audit): the verdict, the markers' effect "
+        "against its null, IG heatmap over the images, markers painted out, frames to look at",
     )
     parser.add_argument("--port", type=int, default=8080, help="HTTP port (default 8080)")
     parser.add_argument(
@@ -249,17 +268,15 @@ def run_serve(args: argparse.Namespace) -> int:
 
     with ExitStack() as stack:
         source = _open_source(stack, args.recording, args.pred)
-        layer, threshold = None, 3.0
+        layer = None
         if getattr(args, "audit", None) is not None:
-            from inspector.audit.summary import DEFAULT_THRESHOLD
             from inspector.views.audit_viser import AuditLayerData
 
-            audit = _open_audit(stack, args.audit, source)
-            threshold = float(audit.meta.get("threshold", DEFAULT_THRESHOLD))
-            layer = AuditLayerData(audit.records, lambda ts: audit.maps(ts).maps, audit.meta)
-        app = ViserApp(
-            source, host=args.host, port=args.port, audit=layer, audit_threshold=threshold
-        )
+            audit = _open_audit(stack, args.audit, source, args.pred)
+            layer = AuditLayerData(
+                audit.records, lambda ts: audit.maps(ts).maps, audit.meta, audit.result
+            )
+        app = ViserApp(source, host=args.host, port=args.port, audit=layer)
         stack.callback(app.stop)
         _wait_for_ctrl_c(f"viser: {app.url} — press Ctrl-C to stop")
     return 0

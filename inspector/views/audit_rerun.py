@@ -1,51 +1,78 @@
-"""Rerun layer of the integrated-gradients panel: heatmaps over the fisheye images, marker
-regions, the marker share as a time series and flagged frames on the timeline.
+"""Rerun layer of the marker audit: the verdict, the counterfactual effect against its null
+distribution, the attribution heatmaps and the images with the markers painted out.
 
-Takes an explicit ``rr.RecordingStream`` and in-memory audit data (a ``/audit/frame`` record
-and its maps, as :class:`inspector.audit.io.AuditReader` returns them); never opens a file.
+Takes an explicit ``rr.RecordingStream`` and in-memory audit data (the typed records of
+:class:`inspector.audit.io.AuditReader`, its maps, and the frame's images); never opens a file.
 Entities (``<cam>`` is the camera's image entity root, ``cam0`` / ``cam1`` as in
 ``inspector.views.rerun_log``):
 
+- ``audit/verdict`` (static): the recording's verdict in words with the numbers behind it.
+- ``audit/effect/<component>/markers``, ``.../null_median``, ``.../null_p95``: per tested frame,
+  the markers' effect (``score``, ``tip_uv_px``, ``tip_xyz_mm``) against the mean and the 95th
+  percentile of the null effects (the same inpainting on random disks of hand and controller).
+- ``audit/ig_vs_null/<target>``: the markers' IG mass over the null disks' mean mass (1 = as
+  much as random hand and controller pixels).
+- ``audit/frame``: the frame's numbers (effect, null, z, p; completeness and steps per target).
+- ``audit/flags``: a text-log event on every frame where some component's p <= 0.05, so those
+  frames show as marks on the timeline.
 - ``<cam>/ig/<target>``: the attribution heatmap of ``target`` as an RGBA image at the image's
-  full resolution, blended over ``<cam>/image`` (draw order between the image and the
-  overlays). Diverging colour map: red raises the target, blue lowers it; opacity grows with
-  |A| up to the frame's 99th percentile of |A| (``audit/legend`` shows the colour bar and
-  ``audit/legend/scale`` the value of full colour for this frame).
-- ``<cam>/ig/markers``: the marker regions (projected radius + dilation) of the visible
-  markers as circles; markers the audit counted as hidden as grey points.
-- ``audit/marker_share/<target>``: the pooled marker share per frame (absent where undefined);
-  ``audit/marker_share/threshold`` the flagging threshold.
-- ``audit/flags``: a text-log event on every frame whose share exceeds the threshold, so the
-  flagged frames show as marks on the timeline.
+  full resolution, over ``<cam>/image`` (diverging colours: red raises the target, blue lowers
+  it; opacity grows with |A| up to the frame's 99th percentile of |A|, ``audit/legend``).
+- ``<cam>/ig/markers``: the painted-out disks of the visible markers; ``<cam>/ig/null_disks``:
+  the first null sets' disks (grey).
+- ``<cam>/inpainted``: the image with the visible markers painted out (what the model was run
+  on for the effect), hidden in the fisheye views by the default blueprint and shown in a view
+  of its own beside them.
 
-Time: the same timelines as the sequence view: ``frame`` (sequence = frame index) and
-``time`` (duration since ``t0_ns``, the first frame of the view).
+Time: the timelines of the sequence view: ``frame`` (sequence = frame index) and ``time``
+(duration since ``t0_ns``, the first frame of the view).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import cv2
 import numpy as np
 import rerun as rr
 
+from inspector.audit.inpaint import inpaint_disks
+from inspector.audit.records import COMPONENT_UNITS, COMPONENTS, AuditFrame, AuditMeta
+from inspector.audit.verdict import AuditVerdict
+
 __all__ = [
     "HEATMAP_DRAW_ORDER",
-    "blueprint_filter",
+    "INPAINTED_DRAW_ORDER",
     "colorize",
+    "frame_markdown",
     "legend_image",
     "log_audit_frame",
     "log_audit_static",
     "marker_outline",
+    "md_escape",
+    "verdict_markdown",
 ]
 
 #: Above the camera image (Rerun's default -10 for images is what the sequence view uses)
 #: and below the 2D overlays (line strips and points default to 30).
 HEATMAP_DRAW_ORDER = 5.0
+INPAINTED_DRAW_ORDER = -5.0
 _MAX_ALPHA = 0.75
 _FLAG_COLOR = [255, 200, 0]
+_NULL_COLOR = [160, 160, 160]
+_NULL_SETS_SHOWN = 4
+_SERIES = {"markers": [255, 120, 0], "null_median": [120, 160, 255], "null_p95": [60, 90, 200]}
+
+
+def md_escape(text: object) -> str:
+    """``text`` safe inside Markdown (and the HTML viser renders it to): HTML-escaped, with the
+    Markdown punctuation that could start a link, emphasis or a table cell backslashed."""
+    import html
+
+    s = html.escape(str(text), quote=True)
+    for ch in "\\`*_[]()|#!~":
+        s = s.replace(ch, "\\" + ch)
+    return s
 
 
 def colorize(
@@ -70,7 +97,6 @@ def colorize(
     t = np.clip(a / max(float(peak), 1e-30), -1.0, 1.0)
     mag = np.abs(t)
     rgba = np.empty((*a.shape, 4), dtype=np.uint8)
-    # Diverging: white-ish at small |t|, saturating to red (positive) or blue (negative).
     pos = t >= 0
     rgba[..., 0] = np.where(pos, 255, 255 * (1 - mag)).astype(np.uint8)
     rgba[..., 1] = (255 * (1 - mag)).astype(np.uint8)
@@ -102,46 +128,90 @@ def marker_outline(
     )
 
 
-def blueprint_filter(cam: str, target: str) -> list[str]:
-    """Entity-path filter lines for a 2D view of ``cam`` showing only ``target``'s heatmap."""
-    return [f"+ {cam}/**", f"- {cam}/ig/**", f"+ {cam}/ig/{target}", f"+ {cam}/ig/markers"]
+def verdict_markdown(verdict: AuditVerdict | None, meta: AuditMeta) -> str:
+    """The verdict and how it was measured, as Markdown (every file string escaped)."""
+    head = "# Marker audit\n"
+    if verdict is None:
+        body = "*No verdict in this file (an interrupted audit?).*\n"
+    else:
+        lines = verdict.lines()
+        body = f"**{md_escape(lines[0])}**\n\n" + "\n".join(
+            f"- {md_escape(x.strip())}" for x in lines[1:]
+        )
+    how = (
+        f"\n\nCheckpoint `{md_escape(meta.checkpoint)}` ({md_escape(meta.variant)}); "
+        f"{meta.null_sets} random disk sets per frame on hand and controller near the tip; "
+        f"IG baseline {md_escape(meta.baseline)}, {meta.steps}..{meta.max_steps} steps; "
+        f"marker visibility from {md_escape(meta.visibility)}; inpainting checked against "
+        f"{'the simulator' if meta.reference == 'sim' else 'nothing (not simulated)'}.\n\n"
+        "Effect: how far painting the visible markers out moves the audited detection (score, "
+        "tip uv px, tip xyz mm), against the same painting on random disks of equal count and "
+        "area (the null). Heatmap: red raises the target, blue lowers it."
+    )
+    return head + body + how
+
+
+def frame_markdown(record: AuditFrame) -> str:
+    """One frame's numbers as a Markdown table (escaped)."""
+    cf = record.counterfactual
+    lines = [
+        f"**frame {record.frame_index}** · anchor {record.anchor.index} "
+        f"(p = {record.anchor.score:.3f}{'' if record.anchor.matched else ', unmatched'}) · "
+        f"{record.num_visible_markers} visible markers",
+        "",
+    ]
+    if not cf.tested:
+        lines.append(f"counterfactual: {md_escape(cf.status)}")
+    else:
+        lines += ["| effect | markers | null median ± spread | z | p |", "|---|---|---|---|---|"]
+        for c, t in cf.tests.items():
+            u = COMPONENT_UNITS[c]
+            lines.append(
+                f"| {c} | {t.effect:.3g}{u} | {t.null_median:.3g} ± {t.null_spread:.2g}{u} | "
+                f"{t.z:+.1f} | {t.p:.2g} |"
+            )
+    if record.targets:
+        lines += [
+            "",
+            "| target | IG on markers / null | completeness | steps |",
+            "|---|---|---|---|",
+        ]
+        for t in record.targets:
+            svn = "–" if t.share_vs_null is None else f"{t.share_vs_null.effect:.2f}"
+            rel = t.completeness.relative_error
+            ok = "ok" if t.completeness.ok else "off"
+            rel_s = f"{100 * rel:.1f}%" if np.isfinite(rel) else "–"
+            lines.append(f"| {md_escape(t.name)} | {svn} | {rel_s} {ok} | {t.steps} |")
+    return "\n".join(lines)
 
 
 def log_audit_static(
-    rec: rr.RecordingStream,
-    targets: Sequence[str],
-    *,
-    threshold: float,
-    meta: Mapping[str, Any] | None = None,
+    rec: rr.RecordingStream, meta: AuditMeta, verdict: AuditVerdict | None
 ) -> None:
-    """Static parts: series styles, the legend and a description of the audit."""
+    """Static parts: the verdict, the legend, the series' styles."""
     rec.log("audit/legend", rr.Image(legend_image()), static=True)
-    for i, t in enumerate(targets):
-        hue = (37 * i) % 180
-        bgr = cv2.cvtColor(np.uint8([[[hue, 200, 255]]]), cv2.COLOR_HSV2RGB)[0, 0]
-        rec.log(
-            f"audit/marker_share/{t}",
-            rr.SeriesLines(colors=[int(c) for c in bgr], names=f"marker share {t}"),
-            static=True,
-        )
     rec.log(
-        "audit/marker_share/threshold",
-        rr.SeriesLines(colors=_FLAG_COLOR, names=f"threshold {threshold:g}", widths=1.0),
+        "audit/verdict",
+        rr.TextDocument(verdict_markdown(verdict, meta), media_type=rr.MediaType.MARKDOWN),
         static=True,
     )
-    m = dict(meta or {})
-    text = (
-        "# Integrated gradients\n"
-        f"Checkpoint `{m.get('checkpoint', '?')}` ({m.get('variant', '?')}), baseline "
-        f"{m.get('baseline', '?')}, {m.get('steps', '?')} steps, markers dilated by "
-        f"{m.get('dilate_px', '?')} px (model input), visibility from "
-        f"{m.get('visibility', '?')}.\n\n"
-        "Heatmap: red raises the target, blue lowers it; full colour at the frame's 99th "
-        "percentile of |A| (audit/legend/scale). Marker share = fraction of |A| inside the "
-        "marker regions / fraction of the image they cover: 1 = no more weight than any pixel. "
-        f"Frames above {threshold:g} are flagged (audit/flags)."
-    )
-    rec.log("audit/about", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+    for c in COMPONENTS:
+        for k, color in _SERIES.items():
+            name = {"markers": "markers painted out", "null_median": "null median",
+                    "null_p95": "null 95th percentile"}[k]  # fmt: skip
+            rec.log(
+                f"audit/effect/{c}/{k}",
+                rr.SeriesLines(colors=color, names=f"{name} ({c})"),
+                static=True,
+            )
+    for i, t in enumerate(meta.targets):
+        hue = (37 * i) % 180
+        rgb = cv2.cvtColor(np.uint8([[[hue, 200, 255]]]), cv2.COLOR_HSV2RGB)[0, 0]
+        rec.log(
+            f"audit/ig_vs_null/{t}",
+            rr.SeriesLines(colors=[int(v) for v in rgb], names=f"IG on markers / null ({t})"),
+            static=True,
+        )
 
 
 def _set_time(rec: rr.RecordingStream, frame_index: int, timestamp_ns: int, t0_ns: int) -> None:
@@ -149,107 +219,108 @@ def _set_time(rec: rr.RecordingStream, frame_index: int, timestamp_ns: int, t0_n
     rec.set_time("time", duration=np.timedelta64(int(timestamp_ns) - int(t0_ns), "ns"))
 
 
+def _encode_png(img: np.ndarray) -> bytes:
+    conv = cv2.COLOR_RGBA2BGRA if img.ndim == 3 and img.shape[2] == 4 else None
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(img, conv) if conv is not None else img)
+    if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
+        raise ValueError("PNG encoding failed")
+    return buf.tobytes()
+
+
 def log_audit_frame(
     rec: rr.RecordingStream,
-    record: Mapping[str, Any],
+    record: AuditFrame,
     maps: Mapping[tuple[str, int], np.ndarray],
     *,
     t0_ns: int,
-    threshold: float,
+    images: Mapping[int, np.ndarray] | None = None,
     cam_entities: Mapping[int, str] | None = None,
     targets: Sequence[str] | None = None,
-    encode_png: bool = True,
-) -> float | None:
+    image_size: tuple[int, int] | None = None,
+) -> None:
     """Logs one audited frame.
 
     Args:
         rec: the recording stream (the sequence view's).
         record: the frame's ``/audit/frame`` record.
-        maps: ``{(target, cam): (H, W) attribution}`` at the model input's resolution.
+        maps: ``{(target, cam): (H, W) attribution}`` at the model input's resolution (empty
+            for a frame that was not attributed).
         t0_ns: timestamp of the view's first frame (the ``time`` timeline's zero).
-        threshold: share above which the frame is flagged.
+        images: {cam: (H, W) uint8} the frame's images, for the painted-out versions.
         cam_entities: image entity root of each camera (default ``cam0``, ``cam1``).
-        targets: targets whose heatmaps to log (default all); shares are logged for all.
-        encode_png: send heatmaps PNG-encoded (smaller .rrd) rather than raw RGBA.
-
-    Returns:
-        the frame's largest pooled share over the targets (None if undefined for all).
+        targets: targets whose heatmaps to log (default all).
+        image_size: (width, height) of the recording's images (heatmaps are resampled to it).
     """
     ents = dict(cam_entities or {0: "cam0", 1: "cam1"})
-    _set_time(rec, int(record["frame_index"]), int(record["timestamp_ns"]), t0_ns)
-    settings = record.get("settings", {}) or {}
-    image_size = settings.get("image_size")
-    names = [t["name"] for t in record["targets"]]
-    show = set(names if targets is None else targets)
-    scale_lines = []
-    for name in names:
-        if name not in show:
-            continue
+    _set_time(rec, record.frame_index, record.timestamp_ns, t0_ns)
+    cf = record.counterfactual
+    rec.log(
+        "audit/frame", rr.TextDocument(frame_markdown(record), media_type=rr.MediaType.MARKDOWN)
+    )
+    if cf.tested:
+        for c, t in cf.tests.items():
+            rec.log(f"audit/effect/{c}/markers", rr.Scalars(float(t.effect)))
+            rec.log(f"audit/effect/{c}/null_median", rr.Scalars(float(t.null_median)))
+            if t.null:
+                rec.log(f"audit/effect/{c}/null_p95", rr.Scalars(float(np.percentile(t.null, 95))))
+        sig = [(c, t) for c, t in cf.tests.items() if t.p <= 0.05]
+        if sig:
+            c, t = min(sig, key=lambda x: x[1].p)
+            rec.log(
+                "audit/flags",
+                rr.TextLog(
+                    f"frame {record.frame_index}: painting the markers out moved {c} by "
+                    f"{t.effect:.3g}{COMPONENT_UNITS[c]}, more than {100 * (1 - t.p):.0f} % of "
+                    f"the null disk sets (z {t.z:+.1f})",
+                    level=rr.TextLogLevel.WARN,
+                ),
+            )
+    for t in record.targets:
+        if t.share_vs_null is not None:
+            rec.log(f"audit/ig_vs_null/{t.name}", rr.Scalars(float(t.share_vs_null.effect)))
+    show = {t.name for t in record.targets} if targets is None else set(targets)
+    for name in sorted({t for (t, _) in maps} & show):
         cams = [c for (t, c) in maps if t == name]
-        peak = max((float(np.percentile(np.abs(maps[(name, c)]), 99)) for c in cams), default=0.0)
+        peak = max((float(np.percentile(np.abs(maps[(name, c)]), 99)) for c in cams), default=0)
         if peak <= 0:
             peak = max((float(np.abs(maps[(name, c)]).max()) for c in cams), default=1.0) or 1.0
-        scale_lines.append(f"| {name} | {peak:.3g} |")
         for c in cams:
-            size = tuple(image_size) if image_size else None
-            rgba = colorize(maps[(name, c)], peak, size=size)
-            path = f"{ents.get(c, f'cam{c}')}/ig/{name}"
-            if encode_png:
-                ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA))
-                rec.log(
-                    path,
-                    rr.EncodedImage(
-                        contents=buf.tobytes(),
-                        media_type="image/png",
-                        draw_order=HEATMAP_DRAW_ORDER,
-                    ),
-                )
-            else:
-                rec.log(path, rr.Image(rgba, color_model="RGBA", draw_order=HEATMAP_DRAW_ORDER))
-    rec.log(
-        "audit/legend/scale",
-        rr.TextDocument(
-            "| target | full colour at \\|A\\| = |\n|---|---|\n" + "\n".join(scale_lines),
-            media_type=rr.MediaType.MARKDOWN,
-        ),
-    )
-    dil_in = float(settings.get("dilate_px", record.get("dilate_px", 0.0)) or 0.0)
-    in_size = settings.get("input_size")
-    to_full = (image_size[0] / in_size[0]) if (image_size and in_size) else 1.0
+            rgba = colorize(maps[(name, c)], peak, size=image_size)
+            rec.log(
+                f"{ents.get(c, f'cam{c}')}/ig/{name}",
+                rr.EncodedImage(
+                    contents=_encode_png(rgba),
+                    media_type="image/png",
+                    draw_order=HEATMAP_DRAW_ORDER,
+                ),
+            )
+    disks = {s.cam: s for s in cf.marker_disks}
     for c, ent in ents.items():
-        vis = [
-            m
-            for m in record.get("markers", [])
-            if m["cam"] == c and m["visible"] and m["uv"] is not None
-        ]
-        hid = [m for m in record.get("markers", []) if m["cam"] == c and not m["visible"]]
-        strips = [marker_outline(m["uv"], m["radius_px"] + dil_in * to_full) for m in vis]
-        if strips:
+        s = disks.get(c)
+        if s is not None and len(s.radii_px):
+            strips = [marker_outline(uv, r) for uv, r in zip(s.centres_uv, s.radii_px, strict=True)]
             rec.log(f"{ent}/ig/markers", rr.LineStrips2D(strips, colors=_FLAG_COLOR, radii=0.7))
         else:
             rec.log(f"{ent}/ig/markers", rr.Clear(recursive=False))
-        pts = [m["uv"] for m in hid if m["uv"] is not None]
-        if pts:
-            rec.log(f"{ent}/ig/hidden_markers", rr.Points2D(pts, colors=[128, 128, 128], radii=1.5))
+        null = [n for ns in cf.null_disks[:_NULL_SETS_SHOWN] for n in ns if n.cam == c]
+        if null:
+            strips = [
+                marker_outline(uv, r)
+                for n in null
+                for uv, r in zip(n.centres_uv, n.radii_px, strict=True)
+            ]
+            rec.log(f"{ent}/ig/null_disks", rr.LineStrips2D(strips, colors=_NULL_COLOR, radii=0.5))
         else:
-            rec.log(f"{ent}/ig/hidden_markers", rr.Clear(recursive=False))
-    best: float | None = None
-    best_t = None
-    for t in record["targets"]:
-        v = t.get("share", {}).get("all", {}).get("value")
-        if v is None:
-            continue
-        rec.log(f"audit/marker_share/{t['name']}", rr.Scalars(float(v)))
-        if best is None or v > best:
-            best, best_t = float(v), t["name"]
-    rec.log("audit/marker_share/threshold", rr.Scalars(float(threshold)))
-    if best is not None and best > threshold:
-        rec.log(
-            "audit/flags",
-            rr.TextLog(
-                f"frame {record['frame_index']}: marker share {best:.2f} > {threshold:g} "
-                f"({best_t})",
-                level=rr.TextLogLevel.WARN,
-            ),
-        )
-    return best
+            rec.log(f"{ent}/ig/null_disks", rr.Clear(recursive=False))
+        if images is not None and c in images and s is not None and len(s.radii_px):
+            painted = inpaint_disks(images[c], s.centres_uv, s.radii_px)
+            rec.log(
+                f"{ent}/inpainted",
+                rr.EncodedImage(
+                    contents=_encode_png(painted),
+                    media_type="image/png",
+                    draw_order=INPAINTED_DRAW_ORDER,
+                ),
+            )
+        elif images is not None:
+            rec.log(f"{ent}/inpainted", rr.Clear(recursive=False))

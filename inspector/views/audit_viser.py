@@ -1,9 +1,13 @@
-"""viser layer of the integrated-gradients panel: heatmap over the GUI images, target choice,
-marker regions, the marker share over time and the flagged frames.
+"""viser layer of the marker audit: the verdict, the counterfactual effect against its null
+distribution over the frames, the heatmap over the GUI images, the images with the markers
+painted out, and the frames worth a look.
 
-Takes an explicit ``viser.ViserServer`` and in-memory audit data (records and a maps lookup,
-see :class:`AuditLayerData`); never opens a file. The sequence app calls :meth:`overlay` on
-each camera image before showing it and :meth:`set_frame` when the frame changes.
+Takes an explicit ``viser.ViserServer`` and in-memory audit data (typed records and a maps
+lookup, see :class:`AuditLayerData`); never opens a file. The sequence app calls
+:meth:`AuditViserPanel.source_image` on each camera image before drawing its overlays (the
+"markers painted out" toggle), :meth:`AuditViserPanel.overlay` on the drawn image (the
+heatmap) and :meth:`AuditViserPanel.set_frame` when the frame changes. Every string that comes
+from a file is escaped before it reaches viser's Markdown (which renders HTML).
 """
 
 from __future__ import annotations
@@ -15,7 +19,11 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .audit_rerun import colorize, legend_image
+from inspector.audit.inpaint import inpaint_disks
+from inspector.audit.records import COMPONENT_UNITS, COMPONENTS, AuditFrame, AuditMeta
+from inspector.audit.verdict import AuditVerdict
+
+from .audit_rerun import colorize, frame_markdown, legend_image, verdict_markdown
 
 __all__ = ["AuditLayerData", "AuditViserPanel", "blend_heatmap"]
 
@@ -30,27 +38,26 @@ class AuditLayerData:
         records: the ``/audit/frame`` records (any order).
         maps: ``maps(timestamp_ns)`` → ``{(target, cam): (H, W) attribution}`` (model input
             resolution); e.g. ``lambda ts: reader.maps(ts).maps`` of an ``AuditReader``.
-        meta: the audit file's ``audit`` metadata (checkpoint, baseline, ...), for the text.
+        meta: the audit file's metadata.
+        verdict: its ``audit_result`` (None: recomputed from the records).
     """
 
-    records: Sequence[Mapping[str, Any]]
+    records: Sequence[AuditFrame]
     maps: MapsLookup
-    meta: Mapping[str, Any] = field(default_factory=dict)
+    meta: AuditMeta
+    verdict: AuditVerdict | None = None
+    by_frame: dict[int, AuditFrame] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.by_frame: dict[int, Mapping[str, Any]] = {
-            int(r["frame_index"]): r for r in self.records
-        }
-        self.targets: list[str] = (
-            [t["name"] for t in self.records[0]["targets"]] if self.records else []
-        )
+        from inspector.audit.verdict import recording_verdict
 
+        self.by_frame = {int(r.frame_index): r for r in self.records}
+        if self.verdict is None:
+            self.verdict = recording_verdict(list(self.records))
 
-def _share(record: Mapping[str, Any], target: str) -> float | None:
-    for t in record["targets"]:
-        if t["name"] == target:
-            return t.get("share", {}).get("all", {}).get("value")
-    return None
+    @property
+    def targets(self) -> list[str]:
+        return list(self.meta.targets)
 
 
 def blend_heatmap(
@@ -59,17 +66,17 @@ def blend_heatmap(
     peak: float,
     *,
     opacity: float = 1.0,
-    markers: Sequence[Mapping[str, Any]] = (),
-    marker_extra_px: float = 0.0,
+    disks: Sequence[tuple[float, float, float]] = (),
+    null_disks: Sequence[tuple[float, float, float]] = (),
 ) -> np.ndarray:
-    """The heatmap of ``attribution`` blended over ``image``, marker regions outlined.
+    """The heatmap of ``attribution`` blended over ``image``, marker and null disks outlined.
 
     Args:
         image: (H, W) mono8 or (H, W, 3) RGB uint8, full resolution.
         attribution: (h, w) map at the model input's resolution (resampled to the image).
         peak: |A| of full colour. opacity: scales the heatmap's alpha (0..1).
-        markers: marker dicts (``uv``, ``radius_px``, ``visible``) of this camera.
-        marker_extra_px: dilation added to the drawn radius, pixels of the image.
+        disks: (u, v, r) of the painted-out marker disks (yellow), pixels of the image.
+        null_disks: (u, v, r) of null disks to outline (grey).
 
     Returns:
         (H, W, 3) uint8 RGB.
@@ -79,28 +86,32 @@ def blend_heatmap(
     heat = colorize(attribution, peak, size=(w, h))
     a = heat[..., 3:4].astype(np.float32) / 255.0 * float(np.clip(opacity, 0.0, 1.0))
     out = (rgb.astype(np.float32) * (1 - a) + heat[..., :3].astype(np.float32) * a).astype(np.uint8)
-    for m in markers:
-        if m.get("uv") is None:
-            continue
-        u, v = m["uv"]
-        if m.get("visible"):
-            r = max(1, int(round(float(m["radius_px"]) + marker_extra_px)))
-            cv2.circle(out, (int(round(u)), int(round(v))), r, (255, 200, 0), 1, cv2.LINE_AA)
-        else:
-            cv2.drawMarker(
-                out, (int(round(u)), int(round(v))), (128, 128, 128), cv2.MARKER_CROSS, 5
-            )
+    for (u, v, r), color in [(d, (160, 160, 160)) for d in null_disks] + [
+        (d, (255, 200, 0)) for d in disks
+    ]:
+        cv2.circle(
+            out, (int(round(u)), int(round(v))), max(1, int(round(r))), color, 1, cv2.LINE_AA
+        )
     return out
 
 
+def _disks(record: AuditFrame, cam: int) -> list[tuple[float, float, float]]:
+    for s in record.counterfactual.marker_disks:
+        if s.cam == cam:
+            return [
+                (float(u), float(v), float(r))
+                for (u, v), r in zip(s.centres_uv, s.radii_px, strict=True)
+            ]
+    return []
+
+
 class AuditViserPanel:
-    """The "Integrated gradients" GUI folder of a viser server.
+    """The "Marker audit" GUI folder of a viser server.
 
     Args:
         server: the app's ``viser.ViserServer``.
         data: the audit to show.
-        threshold: share above which a frame is flagged (editable in the GUI).
-        on_jump: called with a frame index when the user picks a flagged frame.
+        on_jump: called with a frame index when the user picks a frame worth a look.
     """
 
     def __init__(
@@ -108,7 +119,6 @@ class AuditViserPanel:
         server: Any,
         data: AuditLayerData,
         *,
-        threshold: float = 3.0,
         on_jump: Callable[[int], None] | None = None,
     ) -> None:
         import viser.uplot as uplot
@@ -120,133 +130,134 @@ class AuditViserPanel:
         self._cache: tuple[int, Mapping[tuple[str, int], np.ndarray]] | None = None
         gui = server.gui
         targets = data.targets or ["score"]
-        with gui.add_folder("Integrated gradients"):
-            m = data.meta
-            gui.add_markdown(
-                f"`{m.get('checkpoint', '?')}` · baseline {m.get('baseline', '?')} · "
-                f"{m.get('steps', '?')} steps · dilation {m.get('dilate_px', '?')} px · "
-                f"{len(data.records)} frames audited"
-            )
+        frames = np.array(sorted(data.by_frame), dtype=np.float64)
+        with gui.add_folder("Marker audit"):
+            self.g_verdict = gui.add_markdown(verdict_markdown(data.verdict, data.meta))
+            gui.add_markdown(f"{len(data.records)} frames audited")
+            self.g_component = gui.add_dropdown("effect of", COMPONENTS, initial_value="tip_uv_px")
+            self.g_plots: dict[str, Any] = {}
+            for c in COMPONENTS:
+                cols, series = self._series(frames, c, uplot)
+                self.g_plots[c] = gui.add_uplot(
+                    cols,
+                    series,
+                    title=f"markers painted out vs the null ({c}{COMPONENT_UNITS[c]})",
+                    aspect=2.0,
+                    visible=c == "tip_uv_px",
+                )
+            self.g_painted = gui.add_checkbox("markers painted out", False)
+            self.g_null = gui.add_checkbox("null disks", False)
             self.g_show = gui.add_checkbox("heatmap", True)
             self.g_target = gui.add_dropdown("target", tuple(targets), initial_value=targets[0])
             self.g_opacity = gui.add_slider(
                 "opacity", min=0.0, max=1.0, step=0.05, initial_value=0.8
             )
-            self.g_threshold = gui.add_number(
-                "flag above", initial_value=float(threshold), step=0.5
-            )
             gui.add_image(
                 legend_image(), label="red raises the target, blue lowers it", format="png"
             )
-            frames = np.array(sorted(data.by_frame), dtype=np.float64)
-            series = [uplot.Series(label="frame")]
-            cols = [frames]
-            for k, t in enumerate(targets):
-                vals = [_share(data.by_frame[int(f)], t) for f in frames]
-                cols.append(np.array([np.nan if v is None else v for v in vals], dtype=np.float64))
-                series.append(
-                    uplot.Series(label=t, stroke=f"hsl({(67 * k) % 360}, 70%, 50%)", width=1.5)
-                )
-            cols.append(np.full(frames.shape, float(threshold)))
-            series.append(uplot.Series(label="threshold", stroke="#ffc800", dash=[4, 4], width=1))
-            self.g_plot = (
-                gui.add_uplot(
-                    tuple(cols),
-                    tuple(series),
-                    title="marker share (pooled over cameras)",
-                    aspect=2.0,
-                )
-                if frames.size >= 1
-                else None
-            )
             self.g_frame_md = gui.add_markdown("")
-            self.g_flagged = gui.add_dropdown("flagged frames", ("-",), initial_value="-")
-        self._refresh_flags()
+            looks = ["-"] + [
+                f"frame {r.frame_index} {c} z {t.z:+.1f} p {t.p:.2g}"
+                for r, c, t in self.worth_a_look()
+            ]
+            self.g_look = gui.add_dropdown("worth a look", tuple(looks), initial_value="-")
 
-        @self.g_threshold.on_update
+        @self.g_component.on_update
         def _(_event: Any) -> None:
-            self._refresh_flags()
+            for c, h in self.g_plots.items():
+                h.visible = c == self.g_component.value
 
-        @self.g_flagged.on_update
+        @self.g_look.on_update
         def _(_event: Any) -> None:
-            v = self.g_flagged.value
+            v = self.g_look.value
             if v != "-" and self.on_jump is not None:
                 self.on_jump(int(v.split()[1]))
 
-    def flagged(self) -> list[tuple[int, float, str]]:
-        """(frame, share, target) of the frames whose largest share exceeds the threshold."""
-        thr = float(self.g_threshold.value)
-        out = []
-        for f, r in sorted(self.data.by_frame.items()):
-            best = max(
-                (
-                    (v, t["name"])
-                    for t in r["targets"]
-                    if (v := t.get("share", {}).get("all", {}).get("value")) is not None
-                ),
-                default=None,
-            )
-            if best is not None and best[0] > thr:
-                out.append((f, float(best[0]), best[1]))
-        return out
+    def _series(self, frames: np.ndarray, c: str, uplot: Any) -> tuple[tuple, tuple]:
+        eff, mean, p95 = [], [], []
+        for f in frames:
+            t = self.data.by_frame[int(f)].counterfactual.tests.get(c)
+            eff.append(np.nan if t is None else t.effect)
+            mean.append(np.nan if t is None else t.null_median)
+            p95.append(np.nan if t is None or not t.null else float(np.percentile(t.null, 95)))
+        cols = (frames, np.array(eff), np.array(mean), np.array(p95))
+        series = (
+            uplot.Series(label="frame"),
+            uplot.Series(label="markers", stroke="#ff7800", width=2, points={"show": True}),
+            uplot.Series(label="null median", stroke="#78a0ff", width=1.5),
+            uplot.Series(label="null 95 %", stroke="#3c5ac8", dash=[4, 4], width=1),
+        )
+        return cols, series
 
-    def _refresh_flags(self) -> None:
-        opts = ["-"] + [f"frame {f} share {v:.2f} ({t})" for f, v, t in self.flagged()]
-        self.g_flagged.options = tuple(opts)
-        self.g_flagged.value = "-"
+    def worth_a_look(self) -> list[tuple[AuditFrame, str, Any]]:
+        """(record, component, test) of the frames where some component's p <= 0.05, by z."""
+        out = []
+        for r in self.data.records:
+            if not r.counterfactual.tested:
+                continue
+            c, t = max(r.counterfactual.tests.items(), key=lambda kv: kv[1].z)
+            if t.p <= 0.05:
+                out.append((r, c, t))
+        return sorted(out, key=lambda x: -x[2].z)
 
     def _maps(self, frame_index: int) -> Mapping[tuple[str, int], np.ndarray] | None:
         rec = self.data.by_frame.get(int(frame_index))
         if rec is None:
             return None
         if self._cache is None or self._cache[0] != frame_index:
-            self._cache = (frame_index, self.data.maps(int(rec["timestamp_ns"])))
+            self._cache = (frame_index, self.data.maps(int(rec.timestamp_ns)))
         return self._cache[1]
 
     def set_frame(self, frame_index: int) -> None:
-        """Updates the frame's text (shares, completeness) for ``frame_index``."""
+        """Updates the frame's numbers for ``frame_index``."""
         self._frame = int(frame_index)
         rec = self.data.by_frame.get(self._frame)
         if rec is None:
-            self.g_frame_md.content = f"frame {frame_index}: not audited"
+            self.g_frame_md.content = f"frame {int(frame_index)}: not audited"
             return
-        lines = [
-            f"**frame {frame_index}** · anchor {rec['anchor']['index']} "
-            f"(p = {rec['anchor']['score']:.3f}) · "
-            f"{rec.get('num_visible_markers', 0)} visible markers",
-            "",
-            "| target | share | completeness |",
-            "|---|---|---|",
-        ]
-        for t in rec["targets"]:
-            s = t["share"]["all"]
-            c = t["completeness"]
-            sv = f"{s['value']:.2f}" if s["value"] is not None else f"– ({s['reason']})"
-            ok = "ok" if c["ok"] else "off"
-            rel = c["relative_error"]
-            rel_s = "–" if rel is None else f"{100 * rel:.1f}%"
-            lines.append(f"| {t['name']} | {sv} | {rel_s} {ok} |")
-        self.g_frame_md.content = "\n".join(lines)
+        self.g_frame_md.content = frame_markdown(rec)
+
+    def source_image(self, cam: int, frame_index: int, image: np.ndarray) -> np.ndarray:
+        """``image`` (mono8, before overlays) with the visible markers painted out when the
+        "markers painted out" toggle is on and the frame has them; else ``image`` itself."""
+        if not bool(self.g_painted.value):
+            return image
+        rec = self.data.by_frame.get(int(frame_index))
+        d = _disks(rec, cam) if rec is not None else []
+        if not d or image.ndim != 2:
+            return image
+        a = np.asarray(d, np.float64)
+        return inpaint_disks(image, a[:, :2], a[:, 2])
 
     def overlay(self, cam: int, frame_index: int, image: np.ndarray) -> np.ndarray:
-        """``image`` with the selected target's heatmap and marker regions, if audited and on."""
-        if not bool(self.g_show.value):
-            return image
-        maps = self._maps(frame_index)
+        """``image`` with the selected target's heatmap and the disks, if audited and on."""
         rec = self.data.by_frame.get(int(frame_index))
-        target = str(self.g_target.value)
-        if maps is None or rec is None or (target, cam) not in maps:
+        if rec is None:
             return image
+        disks = _disks(rec, cam)
+        nulls: list[tuple[float, float, float]] = []
+        if bool(self.g_null.value):
+            for ns in rec.counterfactual.null_disks[:4]:
+                for s in ns:
+                    if s.cam == cam:
+                        nulls += [
+                            (float(u), float(v), float(r))
+                            for (u, v), r in zip(s.centres_uv, s.radii_px, strict=True)
+                        ]
+        maps = self._maps(frame_index) if bool(self.g_show.value) else None
+        target = str(self.g_target.value)
+        if not maps or (target, cam) not in maps:
+            if not nulls and not (disks and bool(self.g_show.value)):
+                return image
+            zero = np.zeros((2, 2), np.float32)
+            return blend_heatmap(image, zero, 1.0, disks=disks, null_disks=nulls)
         cams = [c for (t, c) in maps if t == target]
         peak = max(float(np.percentile(np.abs(maps[(target, c)]), 99)) for c in cams) or 1.0
-        settings = rec.get("settings", {}) or {}
-        img_size, in_size = settings.get("image_size"), settings.get("input_size")
-        to_full = img_size[0] / in_size[0] if img_size and in_size else 1.0
         return blend_heatmap(
             image,
             maps[(target, cam)],
             peak,
             opacity=float(self.g_opacity.value),
-            markers=[m for m in rec.get("markers", []) if m["cam"] == cam],
-            marker_extra_px=float(settings.get("dilate_px", 0.0)) * to_full,
+            disks=disks,
+            null_disks=nulls,
         )

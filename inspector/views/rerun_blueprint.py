@@ -26,6 +26,8 @@ __all__ = ["default_blueprint"]
 
 def _fisheye_view(cam: str, debug_keys: Sequence[str]) -> rrb.Spatial2DView:
     hidden = {f"{cam}/debug/{k}": rrb.EntityBehavior(visible=False) for k in debug_keys}
+    # The audit's painted-out image has a view of its own; here it would cover the original.
+    hidden[f"{cam}/inpainted"] = rrb.EntityBehavior(visible=False)
     if debug_keys:
         hidden[f"{cam}/debug"] = rrb.EntityBehavior(visible=False)
     return rrb.Spatial2DView(
@@ -44,11 +46,21 @@ def default_blueprint(
     Args:
         sources: the prediction files (one colour and one series each).
         rectified: include the rectified cam0 view (when the logger logged it).
-        audit: add the integrated-gradients panels (``audit_rerun``'s ``audit/*`` entities;
-            the heatmaps themselves are under ``cam*/ig`` and show in the fisheye views).
+        audit: add the marker audit's panels (``audit_rerun``'s ``audit/*`` entities: verdict,
+            the markers' effect against its null, IG against the null disks; the heatmaps are
+            under ``cam*/ig`` and show in the fisheye views; cam0 with the markers painted out
+            gets a view of its own).
     """
     keys = [prediction_style(i, s.name).key for i, s in enumerate(sources)]
     images: list[rrb.View] = [_fisheye_view(cam, keys) for cam in CAMERAS]
+    if audit:
+        images.append(
+            rrb.Spatial2DView(
+                origin="cam0",
+                contents=["$origin/inpainted", "$origin/ig/markers", "$origin/ig/null_disks"],
+                name="cam0, markers painted out (audit)",
+            )
+        )
     if rectified:
         images.append(
             rrb.Spatial2DView(
@@ -74,7 +86,12 @@ def default_blueprint(
         rrb.TimeSeriesView(origin="metrics/score", name="score"),
         rrb.TimeSeriesView(origin="metrics/stereo", name="stereo consistency"),
         *(
-            [rrb.TimeSeriesView(origin="audit/marker_share", name="IG marker share")]
+            [
+                rrb.TimeSeriesView(origin="audit/effect/tip_uv_px", name="markers: tip uv (px)"),
+                rrb.TimeSeriesView(origin="audit/effect/score", name="markers: score"),
+                rrb.TimeSeriesView(origin="audit/effect/tip_xyz_mm", name="markers: xyz (mm)"),
+                rrb.TimeSeriesView(origin="audit/ig_vs_null", name="IG on markers / null"),
+            ]
             if audit
             else []
         ),
@@ -84,7 +101,14 @@ def default_blueprint(
         rrb.TextDocumentView(origin="info/sequence", name="sequence"),
         rrb.TextDocumentView(origin="info/calibration", name="calibration"),
         rrb.TextDocumentView(origin="info/legend", name="legend"),
-        *([rrb.TextDocumentView(origin="audit/about", name="audit")] if audit else []),
+        *(
+            [
+                rrb.TextDocumentView(origin="audit/verdict", name="audit verdict"),
+                rrb.TextDocumentView(origin="audit/frame", name="audit frame"),
+            ]
+            if audit
+            else []
+        ),
     )
     lanes = rrb.StateTimelineView(origin="flags", name="cleaning flags")
     return rrb.Blueprint(

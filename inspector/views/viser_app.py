@@ -96,10 +96,10 @@ class ViserApp:
         port: HTTP port; the app refuses to start (InputError) when it is taken rather than
             silently moving to another port.
         fps: playback rate.
-        audit: an integrated-gradients audit of this sequence (``inspector audit``), shown as
-            the "Integrated gradients" panel: heatmap over both GUI images, marker share over
-            time, flagged frames (``audit_viser.AuditViserPanel``); None for none.
-        audit_threshold: marker share above which a frame is flagged.
+        audit: a marker audit of this sequence (``inspector audit``), shown as the "Marker
+            audit" panel: the verdict, the markers' effect against its null over time, the
+            heatmap over both GUI images, the images with the markers painted out, frames
+            worth a look (``audit_viser.AuditViserPanel``); None for none.
 
     Raises:
         InputError: the port is in use.
@@ -113,7 +113,6 @@ class ViserApp:
         port: int = 8080,
         fps: float = 30.0,
         audit: AuditLayerData | None = None,
-        audit_threshold: float = 3.0,
     ) -> None:
         check_port_free(host, port, what="--port")
         self.source = source
@@ -145,11 +144,9 @@ class ViserApp:
         if audit is not None:
             from .audit_viser import AuditViserPanel
 
-            self.audit_panel = AuditViserPanel(
-                self.server, audit, threshold=audit_threshold, on_jump=self.jump
-            )
+            self.audit_panel = AuditViserPanel(self.server, audit, on_jump=self.jump)
             p = self.audit_panel
-            for h in (p.g_show, p.g_target, p.g_opacity):
+            for h in (p.g_show, p.g_target, p.g_opacity, p.g_painted, p.g_null):
                 h.on_update(lambda _: self.request(self.current, force=True))
         self._trajectories = self._compute_trajectories()
         self._draw_trajectories()
@@ -420,9 +417,14 @@ class ViserApp:
         frame = self.source.frame(i)
         scene = build_frame_scene(frame, self.rig, self.sources)
         layers = self._layers()
+        raw = list(frame.images)
+        if self.audit_panel is not None:  # the "markers painted out" toggle, before overlays
+            raw = [
+                self.audit_panel.source_image(c, frame.index, im) if im is not None else None
+                for c, im in enumerate(raw)
+            ]
         images = [
-            draw_camera(frame.images[c], scene, c, layers) if frame.images[c] is not None else None
-            for c in (0, 1)
+            draw_camera(raw[c], scene, c, layers) if raw[c] is not None else None for c in (0, 1)
         ]
         if self.audit_panel is not None:
             images = [
