@@ -1,35 +1,34 @@
-"""Benchmark of the integrated-gradients audit (inspector/audit).
+"""Benchmark of the marker audit (inspector/audit): separation, speed, completeness.
 
-Prints, measured in this run, on ONE thread (``torch.set_num_threads(1)``):
+Everything runs on ONE torch thread and prints figures measured in this run:
 
-(a) seconds per frame of IG with 32 steps for one target (the top box's score), as a ratio to
-    32 forward + backward passes of the same model batched (one forward of batch 32, one
-    backward to the input: the bound for IG); target <= 1.5. Also captum's
-    ``IntegratedGradients`` on the same input (same quadrature) for comparison.
-(b) all 7 targets of SSD-AF-Stereo3D (score, t_u/t_v/t_z per camera): ours (one forward, 7
-    backward passes on the retained graph, or vmap over the backward) against 7 x the bound of
-    (a) and against captum run once per target.
-(c) completeness: |Σ A − (f(x) − f(x'))| / |f(x) − f(x')| per target over frames, for
-    Gauss-Legendre and Riemann (midpoint) at 32 steps (--sequence frames, or random inputs).
-(d) the self-check (inspector.audit.selfcheck): marker share of a cheating model against an
-    honest one on the same frames (--selfcheck-steps training steps each), and of each bundled
-    checkpoint (model/weights/*.pt) on those same frames at its own input size.
-(e) with --sequence: the audited checkpoint's marker share on that sequence's frames.
-(f) with --erase SEQ.mcap (repeatable): a counterfactual beside the share. On the frames of SEQ
-    with visible markers (simulator truth, every 8th frame), the visible marker disks are
-    inpainted (cv2.INPAINT_TELEA) in both images and the checkpoint re-run with the clean
-    input's top anchor: |Δ tip uv0| (px) and |Δ logit|; the same for the self-check's cheater on
-    its test frames. A model that reads the markers moves; one that does not, barely.
+(separation) On held-out simulated captures with visible markers (users 15 and 16, whom the
+    bundled checkpoints never saw; 320x240 as the bundles were trained), the checkpoint under
+    test (default: the bundled SSD-AF-Stereo3D) and a model trained to cheat get a verdict
+    each from ``inspector audit`` (counterfactual test only, ``--no-ig``: the verdict does not
+    use the attributions). The cheater is SSD-AF-Stereo3D fine-tuned from the same checkpoint
+    on frames where the markers carry the answer (:mod:`inspector.audit.cheat`: the markers of
+    frame A on the image of another frame B, labelled with A), from training users' captures.
+    Printed per capture: both verdicts, the deciding component's effect, null and z.
+(speed) Seconds per audited frame for the default targets (score, t_u0, t_v0, t_z0) at 32 steps
+    (no refinement): the whole ``audit_frame`` (matched detection, counterfactual with its 32
+    null sets and the simulator's reference, IG). Ratio to ONE batched forward + backward pass
+    (to the input, parameters frozen) of the checkpoint's network as loaded, per input, times
+    the IG evaluations used (33 at 32 steps); and, second, against the same pass of the folded
+    channels-last network the audit runs (``inspector.audit.fastnet``). Interleaved and repeated
+    (``--repeat``) frame by frame; medians.
+(completeness) Adaptive steps (32 up to ``--max-steps``) on the held-out frames with visible
+    markers: the share of frames whose every default target's completeness holds, and the steps.
 
-Usage: ``.venv/bin/python bench/audit.py [--ckpt CKPT] [--sequence LABELLED.mcap] [--frames N]
-[--selfcheck-steps 120] [--no-timing]
-[--erase SIMULATED.mcap ...]``. Default checkpoint: model/weights/ssdaf-stereo3d.pt when present,
-else a randomly initialised Stereo3D (timings only depend on the architecture).
+Usage: ``.venv/bin/python bench/audit.py [--ckpt CKPT] [--work DIR] [--cheater CKPT]
+[--only separation,speed,completeness] [--captures 10] [--cheat-steps 600]``. ``--work`` keeps the
+simulated captures and the cheater between runs (default /tmp/hmd-audit-bench).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import platform
 import statistics
 import sys
@@ -42,287 +41,348 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from inspector.audit.engine import audit_input  # noqa: E402
-from inspector.audit.ig import integrated_gradients  # noqa: E402
-from inspector.audit.targets import (  # noqa: E402
-    AnchoredTargets,
-    resolve_targets,
-    select_anchor,
-    uvz_field_names,
-)
-
 BUNDLED = ROOT / "model" / "weights" / "ssdaf-stereo3d.pt"
 
+#: Held-out captures (users 15, 16): patterns where the wrist turns, so that markers show.
+HELD_OUT = [
+    (u, p, c, 1000 * u + 500 + k)
+    for u in (15, 16)
+    for k, (p, c) in enumerate(
+        [
+            ("wrist_twists", "v3"),
+            ("horizontal_swings", "v1"),
+            ("free_play", "v2"),
+            ("figure_eight", "v3"),
+            ("side_reach", "v2"),
+        ]
+    )
+]
+#: Training users' captures for the cheater (users the bundle trained on, new seeds).
+CHEAT_TRAIN = [
+    (u, p, c, 1000 * u + 900 + k)
+    for k, (u, p, c) in enumerate(
+        [
+            (1, "wrist_twists", "v1"),
+            (2, "figure_eight", "v2"),
+            (3, "horizontal_swings", "v3"),
+            (4, "free_play", "v1"),
+            (5, "circles", "v2"),
+            (6, "side_reach", "v3"),
+            (7, "tracing_square", "v1"),
+            (8, "fast_flicks", "v3"),
+        ]
+    )
+]
 
-def _best(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
+
+def capture(work: Path, user: int, pattern: str, controller: str, seed: int) -> Path:
+    """A labelled 150-frame 320x240 capture in ``work`` (made once)."""
+    from inspector.labelling.pipeline import label_capture
+    from inspector.synth import SequenceSimulator, SynthConfig
+
+    name = f"u{user}_{pattern}_{controller}_s{seed}"
+    out = work / f"{name}.mcap"
+    if out.exists():
+        return out
+    raw = work / "raw" / f"{name}.mcap"
+    raw.parent.mkdir(parents=True, exist_ok=True)
+    cfg = SynthConfig(
+        user=user, pattern=pattern, controller=controller, frames=150, seed=seed, size=(320, 240)
+    )
+    SequenceSimulator(cfg).write(raw)
+    label_capture(raw, out)
+    raw.unlink()
+    return out
 
 
-def load(ckpt: Path | None):
-    from model.checkpoint import load_parts
-    from model.variants import ModelConfig, build
+def train_cheater(work: Path, init: Path, steps: int) -> Path:
+    """SSD-AF-Stereo3D fine-tuned from ``init`` on cheat composites (made once)."""
+    from inspector.audit.cheat import cheat_frames
+    from model.checkpoint import strip_checkpoint
+    from model.data import load_frames
+    from model.pipeline import run_training
+    from model.train import TrainConfig
 
-    if ckpt is not None and ckpt.is_file():
-        parts, _ = load_parts(ckpt)
-        name = str(ckpt)
+    final = work / f"cheater-{steps}.pt"
+    if final.exists():
+        return final
+    recs = [capture(work / "train", *c) for c in CHEAT_TRAIN]
+    cache = work / "cheat-frames.npz"
+    from model.frames import FrameSet
+
+    if cache.exists():
+        frames = FrameSet.load_npz(cache)
     else:
-        torch.manual_seed(0)
-        parts = build(ModelConfig("stereo3d"))
-        name = "random-init stereo3d (no checkpoint found)"
-    parts.model.eval()
-    for p in parts.model.parameters():
-        p.requires_grad_(False)
-    return parts, name
-
-
-def inputs_from(sequence: Path | None, n: int, parts) -> list[torch.Tensor]:
-    h, w = parts.config.image_size
-    if sequence is None:
-        g = torch.Generator().manual_seed(0)
-        return [torch.rand((2 if parts.stereo else 1, h, w), generator=g) for _ in range(n)]
-    from inspector.audit.run import _model_input
-    from inspector.recording.reader import SequenceReader
-
-    with SequenceReader(sequence) as r:
-        idx = np.linspace(0, r.num_frames - 1, n).astype(int)
-        return [_model_input(r.frame(int(i)), (h, w), parts.stereo) for i in idx]
-
-
-def timing(parts, x: torch.Tensor, repeat: int) -> None:
-    from captum.attr import IntegratedGradients
-
-    model = parts.model
-    names = uvz_field_names(parts.field_coder.components)
-    all_t = resolve_targets(None, names, variant=parts.config.variant)
-    with torch.no_grad():
-        a, _ = select_anchor(model(x[None]).cls_logits[0])
-
-    def bound() -> None:
-        xs = x[None].repeat(32, 1, 1, 1).requires_grad_(True)
-        y = model(xs).cls_logits[:, a, 0].sum()
-        torch.autograd.grad(y, xs)
-
-    def ours1() -> None:
-        audit_input(model, x, all_t[:1], steps=32)
-
-    def oursT(mode: str):
-        def f() -> None:
-            fn = AnchoredTargets(model, a, all_t)
-            integrated_gradients(fn, x, torch.zeros_like(x), steps=32, backward=mode)
-
-        return f
-
-    def captum1() -> None:
-        ig = IntegratedGradients(AnchoredTargets(model, a, all_t[:1]))
-        ig.attribute(x[None], torch.zeros_like(x)[None], target=0, n_steps=32)
-
-    def captumT() -> None:
-        ig = IntegratedGradients(AnchoredTargets(model, a, all_t))
-        for t in range(len(all_t)):
-            ig.attribute(x[None], torch.zeros_like(x)[None], target=t, n_steps=32)
-
-    bound()  # warm up
-    tb = _best(bound, repeat)
-    t1 = _best(ours1, repeat)
-    tc1 = _best(captum1, repeat)
-    print(f"(a) bound: 32 fwd+bwd batched       {tb:7.3f} s")
-    print(f"    ours, 1 target (incl. anchor)    {t1:7.3f} s  ratio {t1 / tb:.2f} (target <= 1.5)")
-    print(f"    captum, 1 target                 {tc1:7.3f} s  ratio {tc1 / tb:.2f}")
-    T = len(all_t)
-    tl = _best(oursT("loop"), max(1, repeat // 2))
-    tv = _best(oursT("batched"), 1)
-    tcT = _best(captumT, 1)
-    print(f"(b) {T} targets: bound x {T}            {T * tb:7.3f} s")
-    print(f"    ours, loop backward              {tl:7.3f} s  ratio {tl / (T * tb):.2f}")
-    print(f"    ours, vmap backward              {tv:7.3f} s  ratio {tv / (T * tb):.2f}")
-    print(f"    captum, once per target          {tcT:7.3f} s  ratio {tcT / (T * tb):.2f}")
-
-
-def completeness(parts, xs: list[torch.Tensor], baseline: str) -> None:
-    names = uvz_field_names(parts.field_coder.components)
-    all_t = resolve_targets(None, names, variant=parts.config.variant)
-    for method in ("gausslegendre", "riemann_middle"):
-        errs: dict[str, list[float]] = {t.name: [] for t in all_t}
-        fails = 0
-        for x in xs:
-            _, _, _, res = audit_input(
-                parts.model, x, all_t, steps=32, method=method, baseline=baseline
-            )
-            for t, c in zip(all_t, res.completeness, strict=True):
-                errs[t.name].append(c.relative_error)
-            fails += not all(c.ok for c in res.completeness)
-        cells = ", ".join(
-            f"{k} {100 * statistics.median(v):.2f}%/{100 * max(v):.2f}%" for k, v in errs.items()
-        )
-        print(
-            f"(c) {method:15s} ({baseline}) median/max rel. error: {cells}; "
-            f"frames outside tolerance: {fails}/{len(xs)}"
-        )
-
-
-def selfcheck(steps: int) -> None:
-    from inspector.audit.selfcheck import audit_reference, make_frames, run_self_check
-
-    r = run_self_check(train_steps=steps, test_frames=8, ig_steps=16)
+        frames = cheat_frames(load_frames(recs), seed=0)
+        frames.save_npz(cache)
+    print(f"    cheater: {len(frames)} composite frames from {len(recs)} captures", flush=True)
+    run = work / f"cheater-run-{steps}"
+    cfg = TrainConfig(steps=steps, batch_size=16, lr=1e-3, checkpoint_every=100, log_every=50)
+    res, _ = run_training(
+        "stereo3d", frames, run, config=cfg, test_users=[15, 16], init=init, progress=False
+    )
+    strip_checkpoint(run / "last.pt", final)
     print(
-        f"(d) self-check ({steps} training steps each, {len(r.cheat_shares)} test frames, "
-        f"{r.seconds:.0f} s): marker share cheater median {np.median(r.cheat_shares):.2f} "
-        f"[{np.min(r.cheat_shares):.2f}..{np.max(r.cheat_shares):.2f}], honest median "
-        f"{np.median(r.honest_shares):.2f} [{np.min(r.honest_shares):.2f}.."
-        f"{np.max(r.honest_shares):.2f}], ratio {r.ratio:.1f}; tip error cheater "
-        f"{r.cheat_tip_err_px:.1f} px, honest {r.honest_tip_err_px:.1f} px"
+        f"    cheater trained: {res.step} steps, {res.images_per_s:.1f} images/s, "
+        f"{res.wall_s:.0f} s",
+        flush=True,
     )
-    imgs, tips, marks = make_frames(8, "test", seed=999)  # run_self_check's test frames
-    cm = float(np.median(r.cheat_shares))
-    for ckpt in sorted((ROOT / "model" / "weights").glob("ssdaf-*.pt")):
-        parts, _ = load(ckpt)
-        rs, ruv = audit_reference(parts, imgs, marks, steps=16, dilate_px=2.0)
-        err = float(np.median(np.linalg.norm(ruv - tips, axis=1)))
-        print(
-            f"    same frames, bundled {ckpt.name} at {parts.config.image_size[1]}x"
-            f"{parts.config.image_size[0]}: marker share median {np.median(rs):.2f} "
-            f"[{' '.join(f'{v:.2f}' for v in rs)}]; cheater / bundled {cm / np.median(rs):.1f}, "
-            f"cheater higher on {(r.cheat_shares > rs).sum()}/{len(rs)} frames; bundled tip "
-            f"error {err:.1f} px"
-        )
+    return final
 
 
-def sequence_share(ckpt: Path, sequence: Path, n: int) -> None:
-    import tempfile
-
+def separation(ckpt: Path, cheater: Path, seqs: list[Path], work: Path, frames: str) -> None:
+    from inspector.audit.engine import AuditSettings
     from inspector.audit.run import audit_recording
+
+    st = AuditSettings(attribute=False)
+    opposite = 0
+    print(f"(separation) {ckpt.name} against the cheater, {len(seqs)} held-out captures")
+    for seq in seqs:
+        verdicts = {}
+        for name, model in (("model", ckpt), ("cheater", cheater)):
+            out = work / "audits" / f"{seq.stem}.audit-{name}.mcap"
+            out.parent.mkdir(exist_ok=True)
+            res = audit_recording(seq, model, out, frames=frames, settings=st, threads=1)
+            verdicts[name] = res.verdict
+        m, c = verdicts["model"], verdicts["cheater"]
+        ok = (
+            m.verdict == "no evidence that markers drive predictions"
+            and c.verdict == "markers drive predictions"
+        )
+        opposite += ok
+
+        def cell(v) -> str:  # noqa: ANN001
+            if v.deciding is None:
+                return f"{v.verdict} ({v.frames_tested} frames tested)"
+            s = v.components[v.deciding]
+            uv = v.components.get("tip_uv_px")
+            extra = (
+                f"; tip uv {uv.median_effect:.3g} vs {uv.median_null:.3g} px, z {uv.median_z:+.1f}"
+                if uv is not None and v.deciding != "tip_uv_px"
+                else ""
+            )
+            return (
+                f"{v.verdict} [{v.deciding} {s.median_effect:.3g} vs null {s.median_null:.3g}, "
+                f"median z {s.median_z:+.1f}, p {s.combined_p:.1g}{extra}; "
+                f"{v.frames_tested} frames]"
+            )
+
+        print(f"  {seq.stem}: {'OPPOSITE' if ok else 'not opposite'}")
+        print(f"      model:   {cell(m)}")
+        print(f"      cheater: {cell(c)}")
+    print(f"  opposite verdicts in {opposite} of {len(seqs)} captures", flush=True)
+
+
+def _frames_with_markers(seq: Path, n: int) -> list[int]:
     from inspector.recording.reader import SequenceReader
 
-    with SequenceReader(sequence) as r:
-        total = r.num_frames
-    step = max(1, total // n)
-    with tempfile.TemporaryDirectory() as d:
-        out = Path(d) / "bench.audit.mcap"
-        res = audit_recording(sequence, ckpt, out, frames=f"0:{total}:{step}", threads=1)
-        med = ", ".join(
-            f"{k} {'-' if v is None else f'{v:.2f}'}" for k, v in res.median_share.items()
+    out = []
+    with SequenceReader(seq) as r:
+        for _ts, t in r.json_messages("/truth/frame"):
+            if any(m["visible0"] or m["visible1"] for m in t["markers"]):
+                out.append(int(t["frame_index"]))
+    step = max(1, len(out) // n) if out else 1
+    return out[::step][:n]
+
+
+def _prepared(seq: Path, parts, idx: int):  # noqa: ANN001, ANN202
+    from inspector.audit.markers import frame_markers
+    from inspector.audit.reference import SimulatedReference
+    from inspector.audit.scene import frame_scene
+    from inspector.recording.reader import SequenceReader
+
+    with SequenceReader(seq) as r:
+        rig = r.rig
+        size = (rig.cam0.width, rig.cam0.height)
+        fr = r.frame(idx)
+        label = r.label_at(fr.timestamp_ns)
+        truth = next(
+            o
+            for _, o in r.json_messages(
+                "/truth/frame", start_ns=fr.timestamp_ns, end_ns=fr.timestamp_ns + 1
+            )
         )
-        print(
-            f"(e) {sequence.name}: {res.frames} frames, {res.seconds / res.frames:.2f} s/frame "
-            f"(7 targets, 1 thread); median share {med}; {res.undefined_share} frames without a "
-            f"visible marker; {res.completeness_failures} completeness failures"
-        )
+        ref = SimulatedReference.for_recording(r.metadata, size)
+    cams = (0, 1) if parts.stereo else (0,)
+    images = {0: fr.image0, 1: fr.image1}
+    markers = frame_markers(
+        label,
+        truth=truth,
+        images=images,
+        focal_px=[rig.cam0.fx, rig.cam1.fx],
+        image_size=size,
+        cams=cams,
+    )
+    scene = frame_scene(
+        images,
+        label,
+        markers,
+        cams=cams,
+        focal_px=[rig.cam0.fx, rig.cam1.fx],
+        reference=ref.frame(idx, cams) if ref else None,
+    )
+    return scene, label, markers, fr.timestamp_ns, rig.cam0, ref
 
 
-def _predict(parts, x: torch.Tensor, anchor: int | None = None):
-    with torch.no_grad():
-        out = parts.model(x[None])
-    logits = out.cls_logits[0].reshape(-1)
-    a = int(torch.argmax(logits)) if anchor is None else anchor
-    dec = parts.field_coder.decode(out.field_regression[0, a : a + 1], parts.anchors[a : a + 1])
-    return a, float(logits[a]), dec["tip_uv0"][0].numpy(), int(torch.argmax(logits))
+def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> None:
+    from inspector.audit.engine import AuditSettings, audit_frame
+    from inspector.audit.fastnet import audit_network, to_channels_last
+    from inspector.audit.targets import resolve_targets, uvz_field_names
+    from model.checkpoint import load_parts
 
+    parts, _ = load_parts(ckpt)
+    model_as_loaded = parts.model.eval()
+    for p in model_as_loaded.parameters():
+        p.requires_grad_(False)
+    fast = audit_network(model_as_loaded)
+    tg = resolve_targets(
+        None, uvz_field_names(parts.field_coder.components), variant=parts.config.variant
+    )
+    st = AuditSettings(steps=32, max_steps=32)
+    h, w = parts.config.image_size
+    c_in = 2 if parts.stereo else 1
 
-def _inpaint(img: np.ndarray, disks: list[tuple[float, float, float]]) -> np.ndarray:
-    import cv2
+    def pass_per_input(net, n: int = 33, layout=None) -> float:  # noqa: ANN001
+        x = torch.rand(n, c_in, h, w)
+        if layout is not None:
+            x = layout(x)
+        x.requires_grad_(True)
+        t = time.perf_counter()
+        out = net(x)
+        torch.autograd.grad(out.cls_logits[:, 0, 0].sum(), x)
+        return (time.perf_counter() - t) / n
 
-    mask = np.zeros(img.shape[:2], np.uint8)
-    for u, v, r in disks:
-        cv2.circle(mask, (int(round(u)), int(round(v))), int(np.ceil(r)), 255, -1)
-    return cv2.inpaint(img, mask, 3, cv2.INPAINT_TELEA)
-
-
-def _erase_stats(rows: list[tuple[float, float, bool]]) -> str:
-    r = np.array(rows, dtype=float)
-    return (
-        f"{len(r)} frames: |d tip uv0| median {np.median(r[:, 0]):.2f} px "
-        f"(max {r[:, 0].max():.2f}), "
-        f"|d logit| median {np.median(r[:, 1]):.2f}, top anchor unchanged on "
-        f"{100 * r[:, 2].mean():.0f} %"
+    pass_per_input(model_as_loaded)
+    pass_per_input(fast, layout=to_channels_last)
+    rows = []
+    for seq in seqs:
+        for idx in _frames_with_markers(seq, frames_per_seq):
+            scene, label, markers, ts, cam0, _ = _prepared(seq, parts, idx)
+            for _ in range(repeat):
+                ref = pass_per_input(model_as_loaded)
+                parts.model = fast
+                t = time.perf_counter()
+                res = audit_frame(
+                    parts,
+                    tg,
+                    scene,
+                    label,
+                    markers,
+                    frame_index=idx,
+                    timestamp_ns=ts,
+                    cam0_full=cam0,
+                    settings=st,
+                )
+                dt = time.perf_counter() - t
+                parts.model = model_as_loaded
+                ref_fast = pass_per_input(fast, layout=to_channels_last)
+                rows.append((dt, ref, ref_fast, res.evaluations))
+    r = np.array(rows)
+    sec = float(np.median(r[:, 0]))
+    ev = int(np.median(r[:, 3]))
+    ratio = np.median(r[:, 0] / (r[:, 1] * r[:, 3]))
+    ratio_fast = np.median(r[:, 0] / (r[:, 2] * r[:, 3]))
+    print(
+        f"(speed) {len(rows) // repeat} frames x {repeat}, default targets {[t.name for t in tg]}, "
+        f"32 steps ({ev} evaluations), 1 thread: {sec:.2f} s per audited frame (median; "
+        f"min {r[:, 0].min():.2f}, max {r[:, 0].max():.2f})"
+    )
+    print(
+        f"    one batched fwd+bwd pass per input: {1e3 * np.median(r[:, 1]):.1f} ms (network as "
+        f"loaded), {1e3 * np.median(r[:, 2]):.1f} ms (folded, channels-last)"
+    )
+    print(
+        f"    ratio to the pass x evaluations: {ratio:.2f} (network as loaded; target <= 1.5), "
+        f"{ratio_fast:.2f} (the folded network the audit runs)",
+        flush=True,
     )
 
 
-def erase_check(parts, ckpt: Path, sequences: list[Path], cheat_steps: int) -> None:
-    import tempfile
-    from types import SimpleNamespace
+def completeness(ckpt: Path, seqs: list[Path], frames_per_seq: int, max_steps: int) -> None:
+    from inspector.audit.engine import AuditSettings, audit_frame
+    from inspector.audit.fastnet import audit_network
+    from inspector.audit.targets import resolve_targets, uvz_field_names
+    from model.checkpoint import load_parts
 
-    from inspector.audit.io import AuditReader
-    from inspector.audit.run import _model_input, audit_recording
-    from inspector.audit.selfcheck import make_frames, train_model
-    from inspector.recording.reader import SequenceReader
-
-    rows = []
-    for seq in sequences:
-        with tempfile.TemporaryDirectory() as d:
-            out = Path(d) / "erase.audit.mcap"  # markers and visibility exactly as the audit has
-            audit_recording(seq, ckpt, out, frames="::8", steps=2, targets=["score"], threads=1)
-            with AuditReader(out) as ar:
-                recs = {r["frame_index"]: r for r in ar.records if r["num_visible_markers"]}
-        with SequenceReader(seq) as rd:
-            for fr in rd.iter_frames():
-                rec = recs.get(fr.index)
-                if rec is None:
-                    continue
-                ims = []
-                for c, im in enumerate((fr.image0, fr.image1)):
-                    disks = [
-                        (m["uv"][0], m["uv"][1], m["radius_px"] + 1.5)
-                        for m in rec["markers"]
-                        if m["cam"] == c and m["visible"]
-                    ]
-                    ims.append(_inpaint(im, disks))
-                erased = SimpleNamespace(image0=ims[0], image1=ims[1])
-                size = parts.config.image_size
-                a, lg, uv, _ = _predict(parts, _model_input(fr, size, parts.stereo))
-                _, lg2, uv2, a2 = _predict(parts, _model_input(erased, size, parts.stereo), a)
-                rows.append((float(np.linalg.norm(uv - uv2)), abs(lg - lg2), a2 == a))
-    names = ", ".join(s.name for s in sequences)
-    if rows:
-        print(f"(f) markers inpainted, {ckpt.name} on {names}: {_erase_stats(rows)}")
-    else:
-        print(f"(f) {names}: no frame with a visible marker")
-    cheat = train_model("cheat", steps=cheat_steps, batch=16, seed=0)
-    imgs, _, marks = make_frames(8, "test", seed=999)
-    rows = []
-    for x_np, m in zip(imgs, marks, strict=True):
-        img8 = (x_np[0] * 255).round().astype(np.uint8)
-        xe = _inpaint(img8, [(u, v, 1.25 + 1.5) for u, v in m]).astype(np.float32) / 255
-        x = torch.from_numpy(img8[None].astype(np.float32) / 255)
-        a, lg, uv, _ = _predict(cheat, x)
-        _, lg2, uv2, a2 = _predict(cheat, torch.from_numpy(xe[None]), a)
-        rows.append((float(np.linalg.norm(uv - uv2)), abs(lg - lg2), a2 == a))
-    print(f"    markers inpainted, cheater on its test frames (128x96): {_erase_stats(rows)}")
+    parts, _ = load_parts(ckpt)
+    parts.model = audit_network(parts.model)
+    tg = resolve_targets(
+        None, uvz_field_names(parts.field_coder.components), variant=parts.config.variant
+    )
+    st = AuditSettings(steps=32, max_steps=max_steps)
+    ok = n = 0
+    steps: list[int] = []
+    at32 = 0
+    rel: dict[str, list[float]] = {t.name: [] for t in tg}
+    for seq in seqs:
+        for idx in _frames_with_markers(seq, frames_per_seq):
+            scene, label, markers, ts, cam0, _ = _prepared(seq, parts, idx)
+            res = audit_frame(
+                parts,
+                tg,
+                scene,
+                label,
+                markers,
+                frame_index=idx,
+                timestamp_ns=ts,
+                cam0_full=cam0,
+                settings=st,
+            )
+            rec = res.record
+            n += 1
+            ok += rec.completeness_ok
+            at32 += all(t.steps == 32 and t.completeness.ok for t in rec.targets)
+            steps += [t.steps for t in rec.targets]
+            for t in rec.targets:
+                rel[t.name].append(t.completeness.relative_error)
+    cells = ", ".join(f"{k} {100 * statistics.median(v):.1f}%" for k, v in rel.items())
+    print(
+        f"(completeness) {n} frames with visible markers, adaptive 32..{max_steps} steps: "
+        f"completeness holds on {ok}/{n} = {100 * ok / max(n, 1):.0f} % (target >= 95 %); "
+        f"already at 32 steps on {at32}/{n}; steps per target median "
+        f"{statistics.median(steps):g}, max {max(steps)}; final relative error median: {cells}",
+        flush=True,
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ckpt", type=Path, default=BUNDLED)
-    ap.add_argument("--sequence", type=Path, default=None, help="labelled sequence for (c), (e)")
-    ap.add_argument("--frames", type=int, default=8, help="frames for (c) and (e)")
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--selfcheck-steps", type=int, default=120, help="0 skips (d)")
-    ap.add_argument("--no-timing", action="store_true", help="skip (a), (b), (c)")
-    ap.add_argument(
-        "--erase", type=Path, action="append", default=[], help="labelled simulated sequence (f)"
-    )
+    ap.add_argument("--work", type=Path, default=Path("/tmp/hmd-audit-bench"))
+    ap.add_argument("--cheater", type=Path, default=None, help="a cheater checkpoint to reuse")
+    ap.add_argument("--cheat-steps", type=int, default=600)
+    ap.add_argument("--captures", type=int, default=10, help="held-out captures (<= 10)")
+    ap.add_argument("--frames", default="::3", help="frames of each capture for the separation")
+    ap.add_argument("--speed-frames", type=int, default=3, help="frames per capture, speed")
+    ap.add_argument("--speed-captures", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--completeness-frames", type=int, default=4, help="frames per capture")
+    ap.add_argument("--max-steps", type=int, default=256)
+    ap.add_argument("--only", default="separation,speed,completeness")
+    ap.add_argument("--data-only", action="store_true", help="make the captures and the cheater")
     args = ap.parse_args()
+    logging.basicConfig(level=logging.WARNING)
     torch.set_num_threads(1)
-    parts, name = load(args.ckpt)
+    args.work.mkdir(parents=True, exist_ok=True)
     print(
         f"machine: {platform.machine()}, {platform.processor() or '?'}, torch {torch.__version__}, "
-        f"1 thread; model: {name}"
+        f"1 thread; model: {args.ckpt}"
     )
-    if not args.no_timing:
-        xs = inputs_from(args.sequence, args.frames, parts)
-        timing(parts, xs[0], args.repeat)
-        for baseline in ("blur", "black"):
-            completeness(parts, xs, baseline)
-    if args.selfcheck_steps:
-        selfcheck(args.selfcheck_steps)
-    if args.sequence is not None and args.ckpt.is_file():
-        sequence_share(args.ckpt, args.sequence, args.frames)
-    if args.erase and args.ckpt.is_file():
-        erase_check(parts, args.ckpt, args.erase, max(args.selfcheck_steps, 120))
+    t0 = time.perf_counter()
+    seqs = [capture(args.work / "heldout", *c) for c in HELD_OUT[: args.captures]]
+    only = set(args.only.split(","))
+    cheater = args.cheater
+    if cheater is None and ("separation" in only or args.data_only):
+        cheater = train_cheater(args.work, args.ckpt, args.cheat_steps)
+    print(f"    data ready in {time.perf_counter() - t0:.0f} s", flush=True)
+    if args.data_only:
+        return
+    if "separation" in only:
+        separation(args.ckpt, cheater, seqs, args.work, args.frames)
+    if "speed" in only:
+        speed(args.ckpt, seqs[: args.speed_captures], args.speed_frames, args.repeat)
+    if "completeness" in only:
+        completeness(args.ckpt, seqs, args.completeness_frames, args.max_steps)
 
 
 if __name__ == "__main__":

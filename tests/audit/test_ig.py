@@ -95,3 +95,42 @@ def test_bad_shapes():
             lambda z: z.sum((1, 2, 3))[:, None], torch.zeros(3, 4), torch.zeros(3, 4)
         )
     assert np.isfinite(quadrature(1)[0]).all()
+
+
+def test_adaptive_trapezoid_refines_only_what_fails():
+    from inspector.audit.adaptive import adaptive_integrated_gradients
+
+    net = TinyConvNet().eval()
+    x = torch.rand(2, 8, 8, generator=torch.Generator().manual_seed(1))
+    b = make_baseline(x, "black")
+    # Target 0 with a loose floor passes at once; targets 1, 2 with a tiny one are refined.
+    res = adaptive_integrated_gradients(
+        net, x, b, abs_tol=[1.0, 1e-9, 1e-9], rel_tol=0.0, steps=4, max_steps=64
+    )
+    assert res.steps[0] == 4 and min(res.steps[1:]) > 4
+    for c, n in zip(res.completeness[1:], res.steps[1:], strict=True):
+        assert c.ok or n == 64  # refined until it holds, or up to the cap
+    # Nested nodes: every gradient computed once (4 + 1, then 4, 8, ... new midpoints).
+    assert res.evaluations == max(res.steps) + 1
+    # The refined attributions agree with a fine fixed-step reference.
+    ref = integrated_gradients(net, x, b, steps=256, method="riemann_trapezoid")
+    for t in (1, 2):
+        s = float(res.attributions[t].double().sum())
+        assert s == pytest.approx(float(ref.attributions[t].double().sum()), rel=1e-3, abs=1e-5)
+    # Completeness is stated against f(x) - f(x'), as for the fixed rule.
+    with torch.no_grad():
+        fx, fb = net(x[None])[0], net(b[None])[0]
+    for t, c in enumerate(res.completeness):
+        assert c.f_input == pytest.approx(float(fx[t]), abs=1e-6)
+        assert c.f_baseline == pytest.approx(float(fb[t]), abs=1e-6)
+
+
+def test_adaptive_stops_at_the_cap_and_says_so():
+    from inspector.audit.adaptive import adaptive_integrated_gradients
+
+    net = TinyConvNet().eval()
+    x = torch.rand(2, 8, 8, generator=torch.Generator().manual_seed(2))
+    res = adaptive_integrated_gradients(
+        net, x, make_baseline(x, "black"), abs_tol=[0.0] * 3, rel_tol=0.0, steps=2, max_steps=8
+    )
+    assert max(res.steps) == 8 and not all(c.ok for c in res.completeness)

@@ -1,4 +1,5 @@
-"""It must be able to tell: a model that reads the markers gets a clearly higher marker share."""
+"""It must be able to tell: a model that reads the markers and one that does not get opposite
+verdicts from the counterfactual test; the old marker share is kept against the bundled model."""
 
 from __future__ import annotations
 
@@ -13,9 +14,11 @@ from inspector.audit.selfcheck import (
     MARKER_OFFSETS_PX,
     _audit_frames,
     audit_reference,
+    counterfactual_verdict,
     make_frames,
     train_model,
 )
+from inspector.audit.verdict import DRIVE, NO_EVIDENCE
 
 BUNDLED = Path(__file__).resolve().parents[2] / "model" / "weights" / "ssdaf-stereo3d.pt"
 
@@ -36,6 +39,7 @@ def test_frames_put_markers_at_the_fixed_offset():
 
 @dataclass(frozen=True)
 class _Cheat:
+    parts: object
     imgs: np.ndarray
     tips: np.ndarray
     marks: np.ndarray
@@ -54,7 +58,7 @@ def cheater() -> _Cheat:
     finally:
         torch.set_num_threads(prev)
     assert np.median(np.linalg.norm(uv - tips, axis=1)) < 10.0  # it learned the (cheat) task
-    return _Cheat(imgs, tips, marks, shares)
+    return _Cheat(parts, imgs, tips, marks, shares)
 
 
 @pytest.mark.slow
@@ -78,17 +82,27 @@ def test_cheater_share_clearly_above_the_bundled_model(cheater: _Cheat):
 
 
 @pytest.mark.slow
-def test_cheater_share_above_an_honest_small_model(cheater: _Cheat):
+def test_cheater_and_honest_models_get_opposite_verdicts(cheater: _Cheat):
+    """The counterfactual test on the self-check's frames (hand at the tip, markers at the fixed
+    offset): painting the markers out against painting as much of the hand out. Measured
+    (bench/RESULTS.md): cheater tip uv 20.7 px against a null of 1.8 px, median z +21,
+    combined p 2e-4; honest 1.3 against 1.2 px, median z 0.0, combined p 0.67."""
     prev = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         honest = train_model("honest", steps=120, batch=16, seed=7)
-        shares, uv = _audit_frames(honest, cheater.imgs, cheater.marks, steps=16, dilate_px=2.0)
+        cheat = cheater.parts
+        masks: list[np.ndarray] = []
+        imgs, tips, marks = make_frames(8, "test", seed=999, masks=masks)
+        v_cheat, _ = counterfactual_verdict(cheat, imgs, tips, marks, masks)
+        v_honest, _ = counterfactual_verdict(honest, imgs, tips, marks, masks)
     finally:
         torch.set_num_threads(prev)
-    # The honest model learned its task: on the test frames it finds the tip from the hand...
-    assert np.median(np.linalg.norm(uv - cheater.tips, axis=1)) < 8.0
-    # ...and the cheater's share is above it (measured 14.0 against 8.3, ratio 1.7: a modest
-    # margin, since IG weighs a saturated blob against its blurred reference for any model).
-    assert np.median(cheater.shares) > 1.4 * np.median(shares), (cheater.shares, shares)
-    assert (cheater.shares > shares).mean() >= 0.6, (cheater.shares, shares)
+    assert v_cheat.verdict == DRIVE, v_cheat.lines()
+    assert v_honest.verdict == NO_EVIDENCE, v_honest.lines()
+    c, h = v_cheat.components["tip_uv_px"], v_honest.components["tip_uv_px"]
+    # Wide margins: the threshold is a median z of 2; the cheater sits ~10x above it, the
+    # honest model at or below 0; the cheater moves 10x further than the hand does.
+    assert c.median_z > 8 and h.median_z < 1.0, (c, h)
+    assert c.median_effect > 4 * c.median_null and h.median_effect < 2 * h.median_null
+    assert c.combined_p < 1e-3 and h.combined_p > 0.05
