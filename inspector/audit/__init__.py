@@ -1,10 +1,14 @@
-"""Integrated-gradients audit of SSD-AF: do visible tracking markers drive its predictions?
+"""The marker audit of SSD-AF: do the visible tracking markers drive its predictions?
 
-`ig` (integrated gradients over any module, baselines, completeness), `targets` (anchor fixed on
-the clean input; score and tip fields), `share` (marker share), `markers` (marker regions from
-the labels, visibility from the simulator truth or bright-blob detection), `engine` (one frame),
-`io` (audit files), `run` (`inspector audit`), `summary` (`inspector audit --summary`),
-`selfcheck` (a cheating model must score higher than an honest one).
+`counterfactual` (markers painted out against random disks of hand and controller: the
+effect, its null, z and p), `inpaint`, `regions` (where the null disks go), `reference` (the
+simulator's marker-free render), `verdict` (the recording's answer in words), `adaptive`
+(integrated gradients refined until completeness holds), `ig` (fixed-step IG, baselines),
+`targets` (the matched detection's score and tip fields), `share` (marker share), `markers`
+(marker positions and visibility), `scene` (a frame prepared for the audit), `engine` (one
+frame), `fastnet` (the folded network), `records` (typed records), `io` (audit files), `run`
+(`inspector audit`), `summary` (`inspector audit --summary`), `cheat` and `selfcheck` (models
+that cheat, to prove the test tells them apart).
 """
 
 from __future__ import annotations
@@ -14,9 +18,15 @@ from .ig import IGResult as IGResult
 from .ig import integrated_gradients as integrated_gradients
 from .ig import make_baseline as make_baseline
 from .io import AuditReader as AuditReader
+from .io import check_audit_matches as check_audit_matches
+from .records import AuditFrame as AuditFrame
+from .records import AuditMeta as AuditMeta
+from .records import Counterfactual as Counterfactual
 from .share import ShareResult as ShareResult
 from .share import marker_share as marker_share
 from .share import region_mask as region_mask
 from .targets import AnchoredTargets as AnchoredTargets
 from .targets import AuditTarget as AuditTarget
 from .targets import select_anchor as select_anchor
+from .verdict import AuditVerdict as AuditVerdict
+from .verdict import recording_verdict as recording_verdict
