@@ -11,8 +11,9 @@ Everything runs on ONE torch thread and prints figures measured in this run:
     frame A on the image of another frame B, labelled with A), from training users' captures.
     Printed per capture: both verdicts, the deciding component's effect, null and z.
 (speed) Seconds per audited frame for the default targets (score, t_u0, t_v0, t_z0) at 32 steps
-    (no refinement): the whole ``audit_frame`` (matched detection, counterfactual with its 32
-    null sets and the simulator's reference, IG). Ratio to ONE batched forward + backward pass
+    (no refinement): everything a frame costs (reading it and its markers, the simulator's
+    marker-free render and object mask, the matched detection, the counterfactual with its 32
+    null sets, IG). Ratio to ONE batched forward + backward pass
     (to the input, parameters frozen) of the checkpoint's network as loaded, per input, times
     the IG evaluations used (33 at 32 steps); and, second, against the same pass of the folded
     channels-last network the audit runs (``inspector.audit.fastnet``). Interleaved and repeated
@@ -257,11 +258,13 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
     rows = []
     for seq in seqs:
         for idx in _frames_with_markers(seq, frames_per_seq):
-            scene, label, markers, ts, cam0, _ = _prepared(seq, parts, idx)
             for _ in range(repeat):
                 ref = pass_per_input(model_as_loaded)
                 parts.model = fast
                 t = time.perf_counter()
+                # Everything a frame costs: reading it, its markers, the simulator's two
+                # renders (marker-free reference and object mask), then the audit itself.
+                scene, label, markers, ts, cam0, _ = _prepared(seq, parts, idx)
                 res = audit_frame(
                     parts,
                     tg,
