@@ -92,28 +92,43 @@ def test_projected_tip_lies_in_the_hand_region(capture) -> None:
 
 
 def test_markers_are_bright_where_truth_says_visible(capture) -> None:
-    truth = _truth(capture)
-    visible = [
-        (fr["frame_index"], m["uv0"]) for fr in truth for m in fr["markers"] if m["visible0"]
-    ]
-    assert len(visible) >= 3, "the fixture should show some markers"
-    images = [img for _, img in capture.reader.images("/cam0/image")]
-    bright = 0
-    for i, (u, v) in visible:
-        img = images[i].astype(np.int32)
-        x, y = int(round(u)), int(round(v))
-        peak = img[max(y - 1, 0) : y + 2, max(x - 1, 0) : x + 2].max()
-        ring = np.median(img[max(y - 6, 0) : y + 7, max(x - 6, 0) : x + 7])
-        bright += peak > ring + 40
-    assert bright >= 0.8 * len(visible)
-    # And the renderer's mask agrees with the truth's occlusion test.
+    # This capture hides its markers most of the time (as the paper's did): the same frames
+    # with every marker drawn (--markers always) show them, bright, where the truth says.
     sim = capture.sim
-    i = visible[0][0]
-    fr = sim.render_frame(i, with_mask=True)
-    for m in fr.truth["markers"]:
-        x, y = (int(round(c)) for c in m["uv0"])
-        if m["visible0"]:
-            assert (fr.mask0[max(y - 1, 0) : y + 2, max(x - 1, 0) : x + 2] == OBJ_MARKER).any()
+    bright = checked = 0
+    for i in range(0, 84, 6):
+        fr = sim.render_frame(i, with_mask=True, markers="always")
+        img = fr.image0.astype(np.int32)
+        for m in fr.truth["markers"]:
+            if not m["visible0"]:
+                continue
+            x, y = (int(round(c)) for c in m["uv0"])
+            if not (6 <= x < 314 and 6 <= y < 234):
+                continue
+            checked += 1
+            peak = img[y - 1 : y + 2, x - 1 : x + 2].max()
+            ring = np.median(img[y - 6 : y + 7, x - 6 : x + 7])
+            bright += peak > ring + 40
+            # And the renderer's mask agrees with the truth.
+            assert (fr.mask0[y - 1 : y + 2, x - 1 : x + 2] == OBJ_MARKER).any()
+    assert checked >= 10
+    assert bright >= 0.9 * checked
+    # As captured, a marker the truth calls visible is drawn: some of its light is there.
+    truth = _truth(capture)
+    images = [img for _, img in capture.reader.images("/cam0/image")]
+    never = {}
+    lit = shown = 0
+    for fr in truth:
+        for m in fr["markers"]:
+            if m["visible0"] and m["visible_fraction0"] >= 0.25:
+                i = fr["frame_index"]
+                if i not in never:
+                    never[i] = sim.render_frame(i, markers="never").image0.astype(np.int32)
+                x, y = (int(round(c)) for c in m["uv0"])
+                win = (slice(max(y - 2, 0), y + 3), slice(max(x - 2, 0), x + 3))
+                shown += 1
+                lit += (images[i][win].astype(np.int32) - never[i][win]).max() > 10
+    assert lit == shown
 
 
 def test_dropouts_and_status_where_truth_says(capture) -> None:

@@ -39,6 +39,7 @@ def model_files(
     )
     audit = d / "seq.audit-random.mcap"
     args = ["audit", str(s.path), "--ckpt", str(ckpt), "--frames", "2:4", "--steps", "4"]
+    args += ["--max-steps", "4", "--every-frame"]  # heatmaps whether markers show or not
     assert main([*args, "--targets", "score", "--threads", "1", "-o", str(audit)]) == 0
     return {"ckpt": ckpt, "pred": pred, "audit": audit}
 
@@ -79,7 +80,7 @@ def test_view_with_real_predictions_and_audit(
     assert anchors and all(len(v) >= 1 for v in anchors.values())
     # The audit's heatmaps sit under the fisheye images at the audited frames.
     assert sorted(r.rows("/cam0/ig/score:EncodedImage:blob")) == [2, 3]
-    assert "/audit/marker_share/score" in r.entities
+    assert "/audit/verdict" in r.entities and "/audit/frame" in r.entities
 
 
 def test_audit_of_another_sequence(
@@ -104,4 +105,4 @@ def test_audit_of_another_sequence(
         )
         == 2
     )
-    assert "audit is of sequence" in capsys.readouterr().err
+    assert "audit of another recording" in capsys.readouterr().err
