@@ -42,7 +42,7 @@ from .records import (
     NullTest,
     Readout,
 )
-from .regions import DiskSet, null_region, sample_disk_sets
+from .regions import DiskSet, matched_distances, null_region, sample_disk_sets
 
 __all__ = [
     "DEFAULT_NULL_SETS",
@@ -218,6 +218,7 @@ def run_counterfactual(
     scale: float,
     cam0_full: Any,
     null_sets: int = DEFAULT_NULL_SETS,
+    placement: str = "matched",
     rng: np.random.Generator,
     batch_size: int = 16,
 ) -> Counterfactual:
@@ -230,7 +231,8 @@ def run_counterfactual(
             it; None: the top box).
         cams: cameras the model reads. model_input: {cam: image} → (C, H, W) model input.
         scale, cam0_full: see :func:`readouts`.
-        null_sets: K. rng: draws the null disks (seed it per frame for reproducibility).
+        null_sets: K. placement: ``matched`` or ``near-tip`` (:mod:`inspector.audit.regions`).
+        rng: draws the null disks (seed it per frame for reproducibility).
 
     Returns:
         :class:`Counterfactual` (``status`` says when there was nothing to test).
@@ -250,7 +252,11 @@ def run_counterfactual(
         )
         w = scene.images[c].shape[1]
         core = np.maximum(s.radii_px - MARKER_RIM_PX * w / 320.0, 0.5)
-        draws[c] = sample_disk_sets(c, allowed, forbidden, s.radii_px, null_sets, rng, core_px=core)
+        bands = matched_distances(s, scene.tip_uv[c]) if placement == "matched" else None
+        draws[c] = sample_disk_sets(
+            c, allowed, forbidden, s.radii_px, null_sets, rng, core_px=core,
+            tip_uv=scene.tip_uv[c] if bands is not None else None, distance_px=bands,
+        )  # fmt: skip
     k = min(len(v) for v in draws.values())
     if k < MIN_NULL_SETS:
         return Counterfactual.untested(

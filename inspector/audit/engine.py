@@ -141,6 +141,8 @@ class AuditSettings:
         rel_tol: completeness's relative tolerance.
         dilate_px: marker-share region dilation, model-input pixels.
         null_sets: K, random disk sets per frame. seed: base seed of the null disks.
+        null_placement: ``matched`` (each null disk as far from the tip as its marker) or
+            ``near-tip`` (:mod:`inspector.audit.regions`).
         every_frame: attribute frames without a visible marker too.
         attribute: run integrated gradients at all (False: the counterfactual test only, which
             is all the verdict uses).
@@ -154,6 +156,7 @@ class AuditSettings:
     rel_tol: float = COMPLETENESS_REL_TOL
     dilate_px: float = DEFAULT_DILATE_PX
     null_sets: int = DEFAULT_NULL_SETS
+    null_placement: str = "matched"
     seed: int = 0
     every_frame: bool = False
     attribute: bool = True
@@ -230,6 +233,7 @@ def audit_frame(
         scale=scale,
         cam0_full=cam0_full,
         null_sets=settings.null_sets,
+        placement=settings.null_placement,
         rng=rng,
     )
     anchor_rec = AnchorRecord(anchor, score, (box[0], box[1], box[2], box[3]), matched)

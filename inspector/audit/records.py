@@ -474,7 +474,8 @@ class AuditMeta:
         dilate_px: marker region dilation (model-input pixels). visibility: marker policy.
         marker_radius_m. input_size, image_size: [w, h] of the model input and the recording.
         completeness_rel_tol. null_sets: K. seed: the null disks' seed. reference: ``sim``
-        (the simulator's marker-free render) or ``none``. controller_version, session.
+        (the simulator's marker-free render) or ``none``. null_placement: ``matched`` or
+        ``near-tip``. controller_version, session.
     """
 
     sequence_id: str
@@ -498,6 +499,7 @@ class AuditMeta:
     null_sets: int
     seed: int
     reference: str
+    null_placement: str = "matched"
     controller_version: str = ""
     session: dict[str, Any] = field(default_factory=dict)
 
@@ -529,6 +531,7 @@ class AuditMeta:
             "null_sets": self.null_sets,
             "seed": self.seed,
             "reference": self.reference,
+            "null_placement": self.null_placement,
             "controller_version": self.controller_version,
             "session": dict(self.session),
         }
@@ -566,6 +569,7 @@ class AuditMeta:
                 null_sets=int(d["null_sets"]),
                 seed=int(d["seed"]),
                 reference=str(d["reference"]),
+                null_placement=str(d.get("null_placement", "near-tip")),
                 controller_version=str(d.get("controller_version", "")),
                 session=dict(d.get("session") or {}),
             )

@@ -6,7 +6,10 @@ amount* of the hand and controller is painted out, somewhere else near the tip? 
 is a set of disks with exactly the markers' count and radii (so the same area), placed at random
 
 - on the hand or the controller (never on the room behind), within ``NEAR_TIP_M`` (projected at
-  the tip's depth) of the tip, where the markers themselves sit: the disk's core, a marker's own
+  the tip's depth) of the tip, where the markers themselves sit, and by default (``matched``)
+  each disk as far from the tip as the marker it stands for (±25 %): the model weighs the pixels
+  beside the tip more than those 10 cm behind it, and the null must not read a marker's
+  position as reliance (the confound of the marker share); the disk's core, a marker's own
   projected size, lies wholly on hand or controller pixels, as a marker sits on the controller;
   its rim (``MARKER_RIM_PX``) may reach past the silhouette, as the markers' rims do;
 - never on a visible marker's disk (its projected radius and rim: every pixel the marker
@@ -35,9 +38,12 @@ from numpy.typing import NDArray
 from .inpaint import INPAINT_RADIUS_PX, disk_mask
 
 __all__ = [
+    "MATCH_TOLERANCE",
     "NEAR_TIP_M",
+    "NULL_PLACEMENTS",
     "DiskSet",
     "cube_region",
+    "matched_distances",
     "null_region",
     "sample_disk_sets",
 ]
@@ -45,6 +51,13 @@ __all__ = [
 #: Null disks lie within this distance of the tip (projected at the tip's depth): the hand cube
 #: extends 10 cm behind the tip and every controller version's markers sit within it.
 NEAR_TIP_M = 0.10
+#: ``matched`` placement: a null disk's distance from the tip is its marker's ± 25 %.
+MATCH_TOLERANCE = 0.25
+#: How the null disks are placed: ``matched`` (default: each as far from the tip as the marker it
+#: stands for, so that the null also controls for where the markers sit; the model reads the
+#: pixels by the tip more than those 10 cm behind it) or ``near-tip`` (anywhere on the hand and
+#: controller within ``NEAR_TIP_M``).
+NULL_PLACEMENTS = ("matched", "near-tip")
 
 
 @dataclass(frozen=True)
@@ -129,6 +142,16 @@ def null_region(
     return surface & near & ~forbidden, forbidden
 
 
+def matched_distances(
+    disks: DiskSet, tip_uv: Sequence[float], *, tolerance: float = MATCH_TOLERANCE
+) -> NDArray[np.float64]:
+    """(N, 2) distances from the tip between which disk i's null stand-in is placed: the
+    marker's own distance d_i ± max(``tolerance`` · d_i, 2 r_i), pixels."""
+    d = np.hypot(*(disks.centres_uv - np.asarray(tip_uv, np.float64)).T).reshape(-1)
+    half = np.maximum(tolerance * d, 2.0 * disks.radii_px)
+    return np.column_stack([np.maximum(d - half, 0.0), d + half])
+
+
 def _distance_to(zero: NDArray[np.bool_]) -> NDArray[np.float32]:
     """Distance of each pixel centre to the nearest True pixel of ``zero`` (large if none)."""
     if not zero.any():
@@ -145,6 +168,8 @@ def sample_disk_sets(
     rng: np.random.Generator,
     *,
     core_px: NDArray[np.float64] | None = None,
+    tip_uv: Sequence[float] | None = None,
+    distance_px: NDArray[np.float64] | None = None,
     clearance_px: float = INPAINT_RADIUS_PX,
     max_tries: int = 50,
 ) -> list[DiskSet]:
@@ -157,6 +182,9 @@ def sample_disk_sets(
         count: sets wanted. rng: the generator (seeded per frame by the caller).
         core_px: (N,) radius of each disk's core that must lie wholly inside ``allowed``
             (default: the whole disk).
+        tip_uv, distance_px: with both, disk i's centre lies between ``distance_px[i, 0]`` and
+            ``distance_px[i, 1]`` from ``tip_uv`` ((N, 2), pixels): each null disk as far from
+            the tip as the marker it stands for (:func:`matched_distances`).
         clearance_px: gap kept between a disk's rim and any forbidden pixel.
         max_tries: attempts per set before giving up on it.
 
@@ -170,14 +198,20 @@ def sample_disk_sets(
     d_out = _distance_to(~allowed & ~forbidden)  # to the nearest pixel off the hand/controller
     d_bad = _distance_to(forbidden)
     sets: list[DiskSet] = []
-    cand_cache: dict[float, NDArray[np.int64]] = {}
+    ring = None
+    if tip_uv is not None and distance_px is not None:
+        vv, uu = np.mgrid[0 : allowed.shape[0], 0 : allowed.shape[1]]
+        ring = np.hypot(uu - float(tip_uv[0]), vv - float(tip_uv[1]))
+        bands = np.asarray(distance_px, np.float64).reshape(-1, 2)
+    cand_cache: dict[int, NDArray[np.int64]] = {}
     for _ in range(count):
         for _attempt in range(max_tries):
             placed: list[tuple[float, float, float]] = []
-            for r, core in zip(radii, cores, strict=True):
-                key = round(float(r), 3)
+            for key, (r, core) in enumerate(zip(radii, cores, strict=True)):
                 if key not in cand_cache:
                     ok = allowed & (d_out > core + 0.5) & (d_bad > r + clearance_px)
+                    if ring is not None:
+                        ok &= (ring >= bands[key, 0]) & (ring <= bands[key, 1])
                     cand_cache[key] = np.flatnonzero(ok)
                 cand = cand_cache[key]
                 if len(cand) == 0:

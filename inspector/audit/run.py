@@ -28,6 +28,7 @@ from .io import META_AUDIT, META_AUDIT_RESULT, write_frame_audit
 from .markers import DEFAULT_MARKER_RADIUS_M, VisibilityPolicy, frame_markers
 from .records import AuditFrame, AuditMeta
 from .reference import SimulatedReference
+from .regions import NULL_PLACEMENTS
 from .scene import frame_scene
 from .targets import resolve_targets, uvz_field_names
 from .verdict import AuditVerdict, recording_verdict
@@ -146,6 +147,10 @@ def audit_recording(
         raise InputError(f"--dilate-px {st.dilate_px}: expected >= 0")
     if st.null_sets < 8:
         raise InputError(f"--null-sets {st.null_sets}: expected >= 8")
+    if st.null_placement not in NULL_PLACEMENTS:
+        raise InputError(
+            f"--null {st.null_placement!r}: expected one of {', '.join(NULL_PLACEMENTS)}"
+        )
     if reference not in ("auto", "sim", "none"):
         raise InputError(f"--reference {reference!r}: expected auto, sim or none")
     check_output(out, inputs=[source, checkpoint])
@@ -242,6 +247,7 @@ def _audit(
             null_sets=st.null_sets,
             seed=st.seed,
             reference="sim" if ref is not None else "none",
+            null_placement=st.null_placement,
             controller_version=str(session.get("controller") or controller.get("version") or ""),
             session=dict(session),
         )

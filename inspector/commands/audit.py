@@ -64,6 +64,13 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_NULL_SETS,
         help=f"random disk sets per frame for the null distribution (default {DEFAULT_NULL_SETS})",
     )
+    parser.add_argument(
+        "--null",
+        choices=["matched", "near-tip"],
+        default="matched",
+        help="where the null disks go on the hand and controller: matched (default: each as far "
+        "from the tip as its marker) or near-tip (anywhere within 10 cm of the tip)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the null disks (default 0)")
     parser.add_argument(
         "--reference",
@@ -137,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
         baseline=args.baseline,
         dilate_px=args.dilate_px,
         null_sets=args.null_sets,
+        null_placement=args.null,
         seed=args.seed,
         every_frame=args.every_frame,
         attribute=not args.no_ig,

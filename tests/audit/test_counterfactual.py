@@ -190,3 +190,22 @@ def test_audit_frame_record_round_trip_and_errors(audit_file):
     bad = {**js, "counterfactual": {**js["counterfactual"], "tests": {"nope": {}}}}
     with pytest.raises(RecordingError, match="counterfactual.tests"):
         AuditFrame.from_json(bad)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_matched_null_disks_sit_as_far_from_the_tip_as_their_markers(seed: int):
+    from inspector.audit.regions import matched_distances
+
+    surface, tip, markers = _scene_for_null(seed)
+    allowed, forbidden = null_region(surface, tip, 40.0, markers)
+    bands = matched_distances(markers, tip)
+    d_marker = np.hypot(*(markers.centres_uv - np.asarray(tip)).T)
+    assert np.all(bands[:, 0] <= d_marker) and np.all(d_marker <= bands[:, 1])
+    sets = sample_disk_sets(
+        0, allowed, forbidden, markers.radii_px, 16, np.random.default_rng(seed),
+        tip_uv=tip, distance_px=bands,
+    )  # fmt: skip
+    for s in sets:
+        d = np.hypot(*(s.centres_uv - np.asarray(tip)).T)
+        assert np.all(d >= bands[:, 0]) and np.all(d <= bands[:, 1])
+        assert not (s.mask(*surface.shape) & markers.mask(*surface.shape)).any()
