@@ -218,7 +218,7 @@ def run_counterfactual(
     scale: float,
     cam0_full: Any,
     null_sets: int = DEFAULT_NULL_SETS,
-    placement: str = "matched",
+    placement: str = "near-tip",
     rng: np.random.Generator,
     batch_size: int = 16,
 ) -> Counterfactual:

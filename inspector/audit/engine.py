@@ -141,8 +141,8 @@ class AuditSettings:
         rel_tol: completeness's relative tolerance.
         dilate_px: marker-share region dilation, model-input pixels.
         null_sets: K, random disk sets per frame. seed: base seed of the null disks.
-        null_placement: ``matched`` (each null disk as far from the tip as its marker) or
-            ``near-tip`` (:mod:`inspector.audit.regions`).
+        null_placement: ``near-tip`` (default) or ``matched`` (each null disk as far from the
+            tip as its marker; :mod:`inspector.audit.regions`).
         every_frame: attribute frames without a visible marker too.
         attribute: run integrated gradients at all (False: the counterfactual test only, which
             is all the verdict uses).
@@ -156,7 +156,7 @@ class AuditSettings:
     rel_tol: float = COMPLETENESS_REL_TOL
     dilate_px: float = DEFAULT_DILATE_PX
     null_sets: int = DEFAULT_NULL_SETS
-    null_placement: str = "matched"
+    null_placement: str = "near-tip"
     seed: int = 0
     every_frame: bool = False
     attribute: bool = True

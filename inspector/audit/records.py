@@ -499,7 +499,7 @@ class AuditMeta:
     null_sets: int
     seed: int
     reference: str
-    null_placement: str = "matched"
+    null_placement: str = "near-tip"
     controller_version: str = ""
     session: dict[str, Any] = field(default_factory=dict)
 

@@ -6,10 +6,11 @@ amount* of the hand and controller is painted out, somewhere else near the tip? 
 is a set of disks with exactly the markers' count and radii (so the same area), placed at random
 
 - on the hand or the controller (never on the room behind), within ``NEAR_TIP_M`` (projected at
-  the tip's depth) of the tip, where the markers themselves sit, and by default (``matched``)
-  each disk as far from the tip as the marker it stands for (±25 %): the model weighs the pixels
-  beside the tip more than those 10 cm behind it, and the null must not read a marker's
-  position as reliance (the confound of the marker share); the disk's core, a marker's own
+  the tip's depth) of the tip, where the markers themselves sit (with ``matched``: each disk as
+  far from the tip as the marker it stands for, ±25 %, since the model weighs the pixels beside
+  the tip more than those 10 cm behind it; on validation users 17, 18 it gave the same
+  verdicts as ``near-tip`` on fewer testable frames, so ``near-tip`` is the default); the
+  disk's core, a marker's own
   projected size, lies wholly on hand or controller pixels, as a marker sits on the controller;
   its rim (``MARKER_RIM_PX``) may reach past the silhouette, as the markers' rims do;
 - never on a visible marker's disk (its projected radius and rim: every pixel the marker
@@ -53,11 +54,10 @@ __all__ = [
 NEAR_TIP_M = 0.10
 #: ``matched`` placement: a null disk's distance from the tip is its marker's ± 25 %.
 MATCH_TOLERANCE = 0.25
-#: How the null disks are placed: ``matched`` (default: each as far from the tip as the marker it
-#: stands for, so that the null also controls for where the markers sit; the model reads the
-#: pixels by the tip more than those 10 cm behind it) or ``near-tip`` (anywhere on the hand and
-#: controller within ``NEAR_TIP_M``).
-NULL_PLACEMENTS = ("matched", "near-tip")
+#: How the null disks are placed: ``near-tip`` (default: anywhere on the hand and controller
+#: within ``NEAR_TIP_M``) or ``matched`` (each as far from the tip as the marker it stands for,
+#: so that the null also controls for where the markers sit).
+NULL_PLACEMENTS = ("near-tip", "matched")
 
 
 @dataclass(frozen=True)

@@ -67,9 +67,9 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--null",
         choices=["matched", "near-tip"],
-        default="matched",
-        help="where the null disks go on the hand and controller: matched (default: each as far "
-        "from the tip as its marker) or near-tip (anywhere within 10 cm of the tip)",
+        default="near-tip",
+        help="where the null disks go on the hand and controller: near-tip (default: anywhere "
+        "within 10 cm of the tip) or matched (each as far from the tip as its marker)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the null disks (default 0)")
     parser.add_argument(
