@@ -13,10 +13,9 @@ that cheat, to prove the test tells them apart).
 
 from __future__ import annotations
 
-from .ig import Completeness as Completeness
-from .ig import IGResult as IGResult
-from .ig import integrated_gradients as integrated_gradients
-from .ig import make_baseline as make_baseline
+from typing import Any
+
+from .completeness import Completeness as Completeness
 from .io import AuditReader as AuditReader
 from .io import check_audit_matches as check_audit_matches
 from .records import AuditFrame as AuditFrame
@@ -25,8 +24,23 @@ from .records import Counterfactual as Counterfactual
 from .share import ShareResult as ShareResult
 from .share import marker_share as marker_share
 from .share import region_mask as region_mask
-from .targets import AnchoredTargets as AnchoredTargets
-from .targets import AuditTarget as AuditTarget
-from .targets import select_anchor as select_anchor
 from .verdict import AuditVerdict as AuditVerdict
 from .verdict import recording_verdict as recording_verdict
+
+# Names whose modules import torch, loaded on first use (reading an audit file does not need it).
+_LAZY = {
+    "IGResult": "ig",
+    "integrated_gradients": "ig",
+    "make_baseline": "ig",
+    "AnchoredTargets": "targets",
+    "AuditTarget": "targets",
+    "select_anchor": "targets",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -21,7 +21,7 @@ import base64
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -29,9 +29,11 @@ import numpy as np
 from inspector.errors import InputError, RecordingError
 from inspector.recording.registry import JsonSchema
 
-from .engine import FrameResult
 from .records import AuditFrame, AuditMeta
 from .verdict import AuditVerdict
+
+if TYPE_CHECKING:  # the engine imports torch; readers of audit files need not
+    from .engine import FrameResult
 
 __all__ = [
     "AUDIT_FRAME_SCHEMA",

@@ -16,7 +16,7 @@ from typing import Any
 
 from inspector.errors import RecordingError
 
-from .ig import Completeness
+from .completeness import Completeness
 from .markers import Marker
 from .regions import DiskSet
 from .share import ShareResult
