@@ -99,12 +99,15 @@ def capture(work: Path, user: int, pattern: str, controller: str, seed: int) -> 
 def train_cheater(work: Path, init: Path, steps: int) -> Path:
     """SSD-AF-Stereo3D fine-tuned from ``init`` on cheat composites (made once)."""
     from inspector.audit.cheat import cheat_frames
-    from model.checkpoint import strip_checkpoint
+    from model.checkpoint import file_sha256, strip_checkpoint
     from model.data import load_frames
     from model.pipeline import run_training
     from model.train import TrainConfig
 
-    final = work / f"cheater-{steps}.pt"
+    tag = f"{init.stem}-{file_sha256(init)[:8]}-{steps}"  # one cheater per initial checkpoint
+    final = work / f"cheater-{tag}.pt"
+    if not final.exists() and (work / f"cheater-{steps}.pt").exists() and init == BUNDLED:
+        final = work / f"cheater-{steps}.pt"  # made by the first run of this bench
     if final.exists():
         return final
     recs = [capture(work / "train", *c) for c in CHEAT_TRAIN]
@@ -117,7 +120,7 @@ def train_cheater(work: Path, init: Path, steps: int) -> Path:
         frames = cheat_frames(load_frames(recs), seed=0)
         frames.save_npz(cache)
     print(f"    cheater: {len(frames)} composite frames from {len(recs)} captures", flush=True)
-    run = work / f"cheater-run-{steps}"
+    run = work / f"cheater-run-{tag}"
     cfg = TrainConfig(steps=steps, batch_size=16, lr=1e-3, checkpoint_every=100, log_every=50)
     res, _ = run_training(
         "stereo3d", frames, run, config=cfg, test_users=[15, 16], init=init, progress=False
