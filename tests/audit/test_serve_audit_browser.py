@@ -73,11 +73,12 @@ def test_serve_missing_audit_file(audit_fixture, tmp_path: Path, capsys) -> None
 
 
 def _hostile_copy(src: Path, dst: Path) -> None:
-    """``src`` rewritten with markup in its metadata, target names and share reasons."""
+    """``src`` rewritten with markup in its metadata, its verdict's reason and target names."""
     from inspector.audit.io import (
         AUDIT_FRAME_SCHEMA,
         AUDIT_MAPS_SCHEMA,
         META_AUDIT,
+        META_AUDIT_RESULT,
         TOPIC_AUDIT_FRAME,
         TOPIC_AUDIT_MAPS,
     )
@@ -97,14 +98,17 @@ def _hostile_copy(src: Path, dst: Path) -> None:
         audit["baseline"] = evil("BASE")
         rename = {t: evil(f"TARGET{k}") for k, t in enumerate(audit.get("targets", []))}
         audit["targets"] = [rename[t] for t in audit.get("targets", [])]
+        result = dict(meta[META_AUDIT_RESULT])
+        result["reason"] = evil("REASON")
         with SequenceWriter(
-            dst, kind="audit", sequence_id=r.sequence_id, metadata={META_AUDIT: audit}
+            dst,
+            kind="audit",
+            sequence_id=r.sequence_id,
+            metadata={META_AUDIT: audit, META_AUDIT_RESULT: result},
         ) as w:
             for ts, obj in r.json_messages(TOPIC_AUDIT_FRAME):
-                for k, t in enumerate(obj["targets"]):
+                for t in obj["targets"]:
                     t["name"] = rename.get(t["name"], t["name"])
-                    if k == 0:
-                        t["share"]["all"] = {"value": None, "reason": evil("REASON")}
                 w.write_json(TOPIC_AUDIT_FRAME, ts, obj, schema=AUDIT_FRAME_SCHEMA)
             for ts, obj in r.json_messages(TOPIC_AUDIT_MAPS):
                 for e in obj["maps"]:
@@ -124,14 +128,12 @@ def test_audit_panel_shows_file_strings_as_text(
     try:
         page = browser.new_page(viewport={"width": 1400, "height": 1400})
         page.goto(server.url)
-        page.get_by_text(re.compile(r"frame 0 / 3")).first.wait_for(timeout=30_000)
+        page.get_by_text(re.compile(r"frame 0 / 5")).first.wait_for(timeout=30_000)
         page.get_by_text(re.compile(r"CKPT` <iframe srcdoc=.*BASE` <iframe")).first.wait_for()
-        slider = page.locator("[role=slider]").first
-        slider.focus()
-        slider.press("ArrowRight")  # frame 1 is audited: its table of targets and shares
-        page.get_by_text(re.compile(r"frame 1 · anchor \d+")).first.wait_for(timeout=20_000)
+        # frame 0 is audited: its table of targets
+        page.get_by_text(re.compile(r"frame 0 · anchor \d+")).first.wait_for(timeout=20_000)
         assert page.locator("td", has_text="TARGET0` <iframe").count() == 1
-        assert page.locator("td", has_text="REASON` <iframe").count() == 1
+        assert page.get_by_text(re.compile(r"REASON` <iframe")).count() >= 1
         assert page.get_by_text(re.compile(r"TARGET1` <iframe")).count() >= 1  # dropdown, plot
         assert page.evaluate("() => window.__pwned === undefined")
         assert page.locator("iframe").count() == 0
