@@ -61,7 +61,7 @@ def _params(path: Path | None):  # noqa: ANN202 - a TrackerParams
 def _track(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from inspector.outputs import atomic_output, check_output, remove_stale_temporaries
+    from inspector.outputs import check_output, remove_stale_temporaries
     from inspector.recording import SequenceReader, SequenceWriter
     from inspector.recording import schema as s
     from inspector.tracking import (
@@ -102,12 +102,16 @@ def _track(args: argparse.Namespace) -> int:
             sequence_name=args.recording.name,
             predictions_name=args.pred.name,
         )
-        with (
-            atomic_output(out, inputs=[args.recording, args.pred]) as tmp,
-            SequenceWriter(
-                tmp, kind="predictions", metadata={"prediction": meta}, sequence_id=seq.sequence_id
-            ) as writer,
-        ):
+        # Written beside `out` and renamed when complete (never one of the inputs, by inode).
+        with SequenceWriter(
+            out,
+            kind="predictions",
+            metadata={"prediction": meta},
+            sequence_id=seq.sequence_id,
+            inputs=[args.recording, args.pred],
+            keep_partial=False,
+            clean_stale=True,
+        ) as writer:
             for rec in track_records(result, seq.rig, src.predictions):
                 writer.write_json(s.TOPIC_PRED_FRAME, rec.timestamp_ns, rec.to_json())
     counts = ", ".join(f"{k} {v}" for k, v in result.status_counts().items() if v)

@@ -73,7 +73,7 @@ def test_audit_markdown_escapes_file_strings(audit_file):
     """The checkpoint name and variant come from the audit file: shown escaped (safe_text)."""
     import dataclasses
 
-    hostile = '<img src=x onerror=alert(1)> [a](http://x) `c` |t|'
+    hostile = "<img src=x onerror=alert(1)> [a](http://x) `c` |t|"
     with AuditReader(audit_file) as r:
         meta = dataclasses.replace(r.meta, checkpoint=hostile, variant="<script>x</script>")
         md = verdict_markdown(r.result, meta)

@@ -184,9 +184,10 @@ def test_predict_audit_and_serve_run_on_it(aria: tuple[Clip, Path], tmp_path: Pa
     assert main([*argv, "--steps", "8", "--targets", "score", "--threads", "1"]) == 0
     with AuditReader(audit) as a:
         (rec,) = a.records
-        # HOT3D has no marker positions: the share is unknown, and says why.
-        share = rec["targets"][0]["share"]["all"]
-        assert rec["num_visible_markers"] == 0 and share["value"] is None and share["reason"]
+        # HOT3D has no marker positions: nothing to test, and the record says why.
+        assert rec.num_visible_markers == 0
+        assert rec.counterfactual.status == "no visible marker"
+        assert a.result is not None and a.result.verdict == "not enough visible markers"
     with SequenceReader(out) as seq, SequenceReader(pred) as p:
         app = ViserApp(SequenceSource(seq, [p]), port=0)
         try:

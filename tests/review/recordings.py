@@ -130,6 +130,31 @@ def write_audit(rec_path: Path, frames: dict[int, int], sequence_id: str) -> Pat
         frames: frame index -> timestamp_ns.
     """
     from inspector.audit.io import AUDIT_MAPS_SCHEMA, TOPIC_AUDIT_MAPS, encode_map
+    from inspector.audit.records import AuditMeta
+
+    meta = AuditMeta(
+        sequence_id=sequence_id,
+        source_path=str(rec_path),
+        checkpoint="test.pt",
+        checkpoint_sha256="0" * 64,
+        variant="stereo3d",
+        title="test",
+        targets=("tip",),
+        cams=(0, 1),
+        steps=8,
+        max_steps=8,
+        baseline="blur",
+        method="trapezoid",
+        dilate_px=2.0,
+        visibility="labels",
+        marker_radius_m=0.002,
+        input_size=(320, 240),
+        image_size=(320, 240),
+        completeness_rel_tol=0.05,
+        null_sets=8,
+        seed=0,
+        reference="none",
+    )
 
     out = rec_path.with_name(f"{rec_path.stem}.audit-test.mcap")
     heat = np.zeros((240, 320))
@@ -138,7 +163,7 @@ def write_audit(rec_path: Path, frames: dict[int, int], sequence_id: str) -> Pat
         out,
         kind="audit",
         sequence_id=sequence_id,
-        metadata={"audit": {"sequence_id": sequence_id, "targets": ["tip"]}},
+        metadata={"audit": meta.to_json()},
     ) as w:
         for i, ts in sorted(frames.items()):
             w.write_json(

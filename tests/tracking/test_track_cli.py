@@ -140,12 +140,14 @@ def test_bad_outputs_and_inputs_are_refused(
     args = ["track", str(f.sequence), "--pred", str(f.pred)]
     if case == "output_is_input":
         args += ["-o", str(f.pred)]
-        expect = f"{f.pred}: the output is the input {f.pred}; it would be overwritten"
+        expect = f"{f.pred}: the output would overwrite the input {f.pred}: choose another"
     elif case == "hard_link":
         link = tmp_path / "link.mcap"
         os.link(f.sequence, link)
         args += ["-o", str(link)]
-        expect = f"{link}: the output is the input {f.sequence} (a hard link or another path"
+        expect = (
+            f"{link}: the output would overwrite the input {f.sequence} (a hard link or another"
+        )
     elif case == "track_of_track":
         out = tmp_path / "t.mcap"
         assert main([*args, "-o", str(out)]) == 0
