@@ -553,9 +553,11 @@ def build_cases(fx: Fixtures) -> list[Case]:
             "--db",
             kind,
             ["score", str(lab), "--ckpt", str(ck), "--db", str(p)],
-            [lab, ck, p],
+            # score creates the store: where there is none, or in an empty file (which holds
+            # nothing to lose, as sqlite3 itself treats it; concurrent scorers rely on it)
+            [lab, ck] if kind == "empty" else [lab, ck, p],
             owner=review,
-            expect="ok" if kind == "missing file" else "error",  # score creates a missing one
+            expect="ok" if kind in ("missing file", "empty") else "error",
         )
     for kind, p in fx.bad["capture"].items():
         files = sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
