@@ -100,8 +100,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0 if args.command is None else 2
+    from inspector.recording._signals import closing_writers_on_signals
+
     try:
-        return int(args.func(args) or 0)
+        with closing_writers_on_signals():  # the one place that installs signal handlers
+            return int(args.func(args) or 0)
     except InspectorError as exc:
         _close_progress_bars()
         print(f"inspector {args.command}: error: {exc}", file=sys.stderr)

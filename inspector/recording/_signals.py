@@ -1,8 +1,10 @@
 """Closing open writers on Ctrl-C, SIGTERM and interpreter exit.
 
-A signal handler is process-wide, so this module keeps the one piece of global state of the
-package: the set of open `SequenceWriter`s. While at least one is open (and it was opened in the
-main thread), SIGINT and SIGTERM go through `_handle`:
+The package keeps one piece of global state: the set of open `SequenceWriter`s (`register` /
+`unregister`), closed at interpreter exit. A signal handler is process-wide, so library code
+never installs one: the program does, around its work, with `closing_writers_on_signals()` (the
+``inspector`` CLI's entry point does it for every command). Inside it, SIGINT and SIGTERM go
+through `_handle`:
 
 - If a writer is in the middle of a write (inside `busy()`), the signal is deferred until that
   write completes, so the MCAP writer's state is never torn.
@@ -12,8 +14,8 @@ main thread), SIGINT and SIGTERM go through `_handle`:
   open writer, then is passed to the previous handler; with the default disposition the signal is
   re-raised so the process still ends "killed by SIGTERM".
 
-When the last writer closes, the previous handlers are restored. SIGKILL cannot be caught: the
-writer limits the loss instead (metadata first, small chunks flushed often; `recover`).
+On the way out the previous handlers are restored. SIGKILL cannot be caught: the writer limits
+the loss instead (metadata first, small chunks flushed often; `recover`).
 """
 
 from __future__ import annotations
@@ -50,38 +52,53 @@ _state = _State()
 
 
 def register(writer: _Closable) -> None:
-    """Adds an open writer; installs the handlers when it is the first (main thread only)."""
+    """Adds an open writer (closed at interpreter exit, and on SIGTERM inside
+    `closing_writers_on_signals`)."""
     with _state.lock:
         _state.writers.add(writer)
         if not _state.atexit_registered:
             atexit.register(close_all, reason="interpreter exit")
             _state.atexit_registered = True
-        if _state.previous or threading.current_thread() is not threading.main_thread():
-            return
-        for sig in _SIGNALS:
-            try:
-                _state.previous[sig] = signal.getsignal(sig)
-                signal.signal(sig, _handle)
-            except (ValueError, OSError) as exc:  # not the main interpreter, or unsupported
-                log.debug("cannot install handler for %s: %s", sig, exc)
-                _state.previous.pop(sig, None)
 
 
 def unregister(writer: _Closable) -> None:
-    """Removes a closed writer; restores the previous handlers after the last one."""
+    """Removes a closed writer."""
     with _state.lock:
         _state.writers.discard(writer)
-        if len(_state.writers) or not _state.previous:
-            return
-        if threading.current_thread() is not threading.main_thread():
-            return  # restored by the next main-thread unregister or left harmlessly installed
-        for sig, prev in list(_state.previous.items()):
-            try:
-                if signal.getsignal(sig) is _handle:
-                    signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
-            except (ValueError, OSError) as exc:
-                log.debug("cannot restore handler for %s: %s", sig, exc)
-        _state.previous.clear()
+
+
+@contextmanager
+def closing_writers_on_signals() -> Iterator[None]:
+    """Inside: SIGINT and SIGTERM close the open writers first (see the module docstring).
+
+    For a program's entry point (the CLI's ``main``); library code never calls it. Outside the
+    main thread, or nested, it does nothing. The previous handlers are restored on the way out.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    with _state.lock:
+        installed: dict[int, Any] = {}
+        if not _state.previous:
+            for sig in _SIGNALS:
+                try:
+                    installed[sig] = signal.getsignal(sig)
+                    signal.signal(sig, _handle)
+                except (ValueError, OSError) as exc:  # not the main interpreter, or unsupported
+                    log.debug("cannot install handler for %s: %s", sig, exc)
+                    installed.pop(sig, None)
+            _state.previous.update(installed)
+    try:
+        yield
+    finally:
+        with _state.lock:
+            for sig, prev in installed.items():
+                try:
+                    if signal.getsignal(sig) is _handle:
+                        signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
+                except (ValueError, OSError) as exc:
+                    log.debug("cannot restore handler for %s: %s", sig, exc)
+                _state.previous.pop(sig, None)
 
 
 @contextmanager

@@ -14,9 +14,9 @@ import pytest
 
 from inspector.cli import main
 from inspector.errors import InputError, RecordingError, TruncatedRecordingError
-from inspector.recording import SequenceReader, recover
+from inspector.recording import SequenceReader, SequenceWriter, recover
 
-from .helpers import PERIOD_NS, T0_NS, frame_images, write_sample
+from .helpers import PERIOD_NS, T0_NS, frame_images, tiny_rig, write_sample
 
 CHILD = textwrap.dedent(
     """
@@ -24,6 +24,7 @@ CHILD = textwrap.dedent(
     sys.path.insert(0, {tests!r})
     from recording.helpers import frame_images, pose, tiny_rig, T0_NS, PERIOD_NS
     from inspector.recording import SequenceWriter
+    from inspector.recording._signals import closing_writers_on_signals
 
     def run(w):
         i = 0
@@ -38,17 +39,18 @@ CHILD = textwrap.dedent(
 
     mode = sys.argv[2]
     kw = dict(kind="raw", rig=tiny_rig(), chunk_size=20_000, flush_interval_s=0.05)
-    if mode == "with":
-        with SequenceWriter(sys.argv[1], **kw) as w:
-            run(w)
-    elif mode == "with-catch":
-        try:
+    with closing_writers_on_signals():  # what the CLI's entry point does
+        if mode == "with":
             with SequenceWriter(sys.argv[1], **kw) as w:
                 run(w)
-        except KeyboardInterrupt:
-            sys.exit(130)
-    else:  # never closed explicitly: atexit must do it
-        run(SequenceWriter(sys.argv[1], **kw))
+        elif mode == "with-catch":
+            try:
+                with SequenceWriter(sys.argv[1], **kw) as w:
+                    run(w)
+            except KeyboardInterrupt:
+                sys.exit(130)
+        else:  # never closed explicitly: atexit must do it
+            run(SequenceWriter(sys.argv[1], **kw))
     """
 )
 
@@ -188,3 +190,16 @@ def test_recover_drops_an_unpaired_tail(tmp_path: Path) -> None:
     with SequenceReader(tmp_path / "fixed.mcap") as rd:
         assert rd.num_frames == 5
         check_frames(rd, 5)
+
+
+def test_opening_a_writer_leaves_the_signal_handlers_alone(tmp_path: Path) -> None:
+    """Library code leaves global state as it found it: only the CLI installs handlers."""
+    from inspector.recording._signals import closing_writers_on_signals
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    with SequenceWriter(tmp_path / "a.mcap", kind="raw", rig=tiny_rig()) as w:
+        w.write_images(0, T0_NS, *frame_images(0))
+        assert {s: signal.getsignal(s) for s in before} == before
+    with closing_writers_on_signals():
+        assert signal.getsignal(signal.SIGTERM) is not before[signal.SIGTERM]
+    assert {s: signal.getsignal(s) for s in before} == before
