@@ -148,7 +148,7 @@ def readouts(
         if z0 is not None and uvs and cam0_full is not None:
             pt = unproject_uvz(cam0_full, np.asarray(uvs[0]), np.asarray(z0))
             if np.all(np.isfinite(pt)):
-                xyz = tuple(float(v) * 1000.0 for v in pt)
+                xyz = (float(pt[0]) * 1e3, float(pt[1]) * 1e3, float(pt[2]) * 1e3)
         res.append(
             Readout(
                 score=float(1.0 / (1.0 + np.exp(-logit))),

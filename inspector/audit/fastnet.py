@@ -22,9 +22,11 @@ __all__ = ["audit_network", "to_channels_last"]
 
 
 def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
-    s = bn.weight.detach() / torch.sqrt(bn.running_var + bn.eps)
+    var, mean = bn.running_var, bn.running_mean
+    assert var is not None and mean is not None, "BatchNorm2d without running statistics"
+    s = bn.weight.detach() / torch.sqrt(var + bn.eps)
     w = conv.weight.detach() * s.view(-1, 1, 1, 1)
-    b = bn.bias.detach() - bn.running_mean * s
+    b = bn.bias.detach() - mean * s
     if conv.bias is not None:
         b = b + conv.bias.detach() * s
     conv.weight = nn.Parameter(w, requires_grad=False)
@@ -47,7 +49,7 @@ def audit_network(model: nn.Module) -> nn.Module:
                 mod._modules[b] = nn.Identity()
     for p in m.parameters():
         p.requires_grad_(False)
-    return m.to(memory_format=torch.channels_last)
+    return m.to(memory_format=torch.channels_last)  # pyright: ignore[reportCallIssue]
 
 
 def to_channels_last(x: torch.Tensor) -> torch.Tensor:

@@ -92,4 +92,5 @@ def inpaint_disks(
     mask = disk_mask(image.shape[0], image.shape[1], centres_uv, radii_px)
     if not mask.any():
         return image.copy()
-    return cv2.inpaint(image, mask.astype(np.uint8), float(radius_px), cv2.INPAINT_NS)
+    out = cv2.inpaint(image, mask.astype(np.uint8), float(radius_px), cv2.INPAINT_NS)
+    return np.asarray(out, np.uint8)

@@ -29,12 +29,11 @@ Pure numpy and OpenCV: no model, no files.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .inpaint import INPAINT_RADIUS_PX, disk_mask
 
@@ -113,7 +112,7 @@ def cube_region(
 
 def null_region(
     surface: NDArray[np.bool_],
-    tip_uv: Sequence[float],
+    tip_uv: ArrayLike,
     near_px: float,
     marker_disks: DiskSet | None,
     *,
@@ -143,7 +142,7 @@ def null_region(
 
 
 def matched_distances(
-    disks: DiskSet, tip_uv: Sequence[float], *, tolerance: float = MATCH_TOLERANCE
+    disks: DiskSet, tip_uv: ArrayLike, *, tolerance: float = MATCH_TOLERANCE
 ) -> NDArray[np.float64]:
     """(N, 2) distances from the tip between which disk i's null stand-in is placed: the
     marker's own distance d_i ± max(``tolerance`` · d_i, 2 r_i), pixels."""
@@ -156,7 +155,8 @@ def _distance_to(zero: NDArray[np.bool_]) -> NDArray[np.float32]:
     """Distance of each pixel centre to the nearest True pixel of ``zero`` (large if none)."""
     if not zero.any():
         return np.full(zero.shape, 1e9, np.float32)
-    return cv2.distanceTransform((~zero).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d = cv2.distanceTransform((~zero).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return np.asarray(d, np.float32)
 
 
 def sample_disk_sets(
@@ -168,7 +168,7 @@ def sample_disk_sets(
     rng: np.random.Generator,
     *,
     core_px: NDArray[np.float64] | None = None,
-    tip_uv: Sequence[float] | None = None,
+    tip_uv: ArrayLike | None = None,
     distance_px: NDArray[np.float64] | None = None,
     clearance_px: float = INPAINT_RADIUS_PX,
     max_tries: int = 50,

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from .engine import compute_shares
-from .ig import integrated_gradients, make_baseline
+from .ig import BaselineKind, integrated_gradients, make_baseline
 from .markers import Marker
 from .targets import AnchoredTargets, AuditTarget, resolve_targets, select_anchor, uvz_field_names
 
@@ -244,7 +244,7 @@ class SelfCheckResult:
 
 
 def _audit_frames(
-    parts, imgs, marks, *, steps: int, dilate_px: float, baseline: str = "blur"
+    parts, imgs, marks, *, steps: int, dilate_px: float, baseline: BaselineKind = "blur"
 ) -> tuple[np.ndarray, np.ndarray]:
     net = parts.model
     targets = [

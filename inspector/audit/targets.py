@@ -238,6 +238,7 @@ class AnchoredTargets(nn.Module):
         fields = getattr(out, "field_regression", None)
         if cls_logits is None:
             cls_logits, fields = out[1], out[2]  # type: ignore[index]
+        assert fields is not None
         a = self.anchor
         cols = [
             cls_logits[:, a, 0] if t.field_index is None else fields[:, a, t.field_index]

@@ -147,7 +147,7 @@ class AuditVerdict:
 
     @classmethod
     def from_json(cls, d: dict) -> AuditVerdict:
-        kw = {k: d.get(k) for k in cls.__dataclass_fields__ if k in d}
+        kw: dict[str, Any] = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
         kw["components"] = {k: ComponentSummary.from_json(v) for k, v in d["components"].items()}
         return cls(**kw)
 

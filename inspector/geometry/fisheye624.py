@@ -159,9 +159,9 @@ class Fisheye624Camera(FisheyeBase):
     fy: float
     cx: float
     cy: float
-    k: tuple[float, ...]
-    p: tuple[float, ...]
-    s: tuple[float, ...]
+    k: Sequence[float]  # stored as tuples by __post_init__
+    p: Sequence[float]
+    s: Sequence[float]
     theta_max: float | None = None  # resolved to a float by __post_init__
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -188,12 +188,18 @@ class Fisheye624Camera(FisheyeBase):
         object.__setattr__(self, "_radial", self._radial_camera())
         self._check_no_fold()
 
+    @property
+    def theta_max_rad(self) -> float:
+        """``theta_max`` as resolved by ``__post_init__`` (radians)."""
+        assert self.theta_max is not None
+        return float(self.theta_max)
+
     # ---------------------------------------------------------------------------------------
     # Construction helpers
 
     def _radial_camera(self) -> FisheyeCamera:
         return FisheyeCamera(
-            self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.k, self.theta_max
+            self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.k, self.theta_max_rad
         )
 
     @cached_property
@@ -202,7 +208,7 @@ class Fisheye624Camera(FisheyeBase):
         return self._radial_camera()
 
     def _check_no_fold(self) -> None:
-        theta = np.linspace(0.0, float(self.theta_max), 96)
+        theta = np.linspace(0.0, self.theta_max_rad, 96)
         phi = np.linspace(-np.pi, np.pi, 97)
         td = self._radial._theta_d(theta)[:, None]
         a, b, c, d = _distort_jacobian(td * np.cos(phi), td * np.sin(phi), self.p, self.s)
@@ -400,7 +406,7 @@ class Fisheye624Camera(FisheyeBase):
         return (
             f"{self.model} {self.width}x{self.height}, f=({self.fx:.3f}, {self.fy:.3f}) px, "
             f"c=({self.cx:.3f}, {self.cy:.3f}) px, k=[{fmt(self.k)}], p=[{fmt(self.p)}], "
-            f"s=[{fmt(self.s)}], theta_max {np.degrees(float(self.theta_max)):.1f} deg"
+            f"s=[{fmt(self.s)}], theta_max {np.degrees(self.theta_max_rad):.1f} deg"
         )
 
     @classmethod
