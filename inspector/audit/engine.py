@@ -14,6 +14,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from inspector.geometry.lift import scale_pixels
+
 from .ig import BaselineKind, Completeness, IGResult, Method, integrated_gradients, make_baseline
 from .markers import Marker
 from .share import DEFAULT_DILATE_PX, ShareResult, marker_share, region_mask
@@ -29,8 +31,7 @@ def scale_uv(uv: np.ndarray, from_size: tuple[int, int], to_size: tuple[int, int
         uv: (..., 2) pixels of an image of ``from_size`` = (width, height).
         to_size: (width, height) of the target image.
     """
-    s = np.array([to_size[0] / from_size[0], to_size[1] / from_size[1]])
-    return (np.asarray(uv, dtype=np.float64) + 0.5) * s - 0.5
+    return scale_pixels(uv, [to_size[0] / from_size[0], to_size[1] / from_size[1]])
 
 
 def compute_shares(

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import R_from_q_wxyz, se3_inverse
+from inspector.geometry.transforms import R_from_q_wxyz
 from inspector.views.overlays import (
     HAND_CUBE_CORNERS_TIP,
     HAND_CUBE_EDGES,
@@ -53,7 +53,7 @@ def T_cam_tip(label: Mapping[str, Any], cam: int, rig: StereoRig | None) -> NDAr
         return T
     if rig is None:
         raise ValueError("cam1 overlays need the rig")
-    return se3_inverse(rig.T_cam0_cam1) @ T
+    return rig.T_cam1_cam0 @ T
 
 
 def pred_T_cam0_tip(
@@ -141,7 +141,7 @@ def draw_overlays(
             gt_uv = uv[0] if ok[0] else None
     T_pred, _ = pred_T_cam0_tip(pred_tip_cam0_m, pred_q_cam0_tip_wxyz, label)
     if T_pred is not None and camera is not None:
-        T_pred_cam = T_pred if cam == 0 else se3_inverse(rig.T_cam0_cam1) @ T_pred
+        T_pred_cam = T_pred if cam == 0 else rig.T_cam1_cam0 @ T_pred
         for strip in hand_cube_overlay(camera, T_pred_cam).strips:
             cv2.polylines(out, [_pts(strip)], False, PRED, thickness, cv2.LINE_AA)
     if pred_box_xyxy is not None and np.isfinite(np.asarray(pred_box_xyxy, float)).all():
@@ -150,7 +150,7 @@ def draw_overlays(
     if pred_tip_cam0_m is not None and camera is not None and np.isfinite(pred_tip_cam0_m).all():
         p = np.asarray(pred_tip_cam0_m, dtype=np.float64)
         if cam == 1:
-            T10 = se3_inverse(rig.T_cam0_cam1)
+            T10 = rig.T_cam1_cam0
             p = T10[:3, :3] @ p + T10[:3, 3]
         uv, ok = camera.project(p[None])
         pred_uv = uv[0] if ok[0] else None

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from inspector.geometry.lift import scale_pixels
+
 __all__ = ["AnchorMatcher"]
 
 log = logging.getLogger(__name__)
@@ -75,7 +77,7 @@ class AnchorMatcher:
         """(4,) box in recording pixels to the (M, 4) xyxy matched default boxes, same pixels."""
         torch = self._torch
         b = np.asarray(box_xyxy, dtype=np.float64).reshape(2, 2)
-        b_in = (b + 0.5) * self.scale - 0.5
+        b_in = scale_pixels(b, self.scale)
         gt = torch.as_tensor(b_in.reshape(1, 4), dtype=torch.float32)
         idx = torch.nonzero(self.matcher(gt, self.anchors) == 0).reshape(-1)
         a = self.anchors[idx].numpy().astype(np.float64)
@@ -88,4 +90,4 @@ class AnchorMatcher:
             ],
             axis=1,
         )
-        return (xyxy_in + 0.5) / self.scale - 0.5
+        return scale_pixels(xyxy_in.reshape(-1, 2), 1.0 / self.scale).reshape(-1, 4)

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from inspector.geometry.camera import FisheyeCamera
+from inspector.geometry.lift import unproject_uvz as unproject_uvz
 from inspector.geometry.transforms import se3_apply
 from inspector.labelling.cube import HAND_CUBE_TIP
 
@@ -203,31 +204,6 @@ def hand_cube_overlay(
     strips = project_polylines(camera, pts)
     corners_uv, corners_valid = camera.project(corners_cam)
     return CubeOverlay(tuple(strips), corners_uv, corners_valid)
-
-
-def unproject_uvz(
-    camera: FisheyeCamera, uv: ArrayLike, z: ArrayLike
-) -> tuple[FloatArray, BoolArray]:
-    """3D points from pixels and depth along the optical axis (the model's (u, v, z) output).
-
-    The point lies on the pixel's fisheye bearing, at camera-frame z coordinate ``z``.
-
-    Args:
-        camera: the fisheye camera of the pixels.
-        uv: (..., 2) pixels.
-        z: (...,) depth, metres (the camera-frame z, not the range).
-
-    Returns:
-        ``(points, valid)``: (..., 3) float64 metres in the camera frame and (...,) bool; invalid
-        where the pixel is outside the image circle, its bearing does not look forward
-        (incidence >= 90 deg, where a z depth names no point) or z is not positive.
-    """
-    bearings, valid = camera.unproject(uv)
-    z = np.asarray(z, dtype=np.float64)
-    bz = bearings[..., 2]
-    ok = valid & (bz > 1e-9) & np.isfinite(z) & (z > 0.0)
-    scale = np.divide(z, bz, out=np.full_like(bz, np.nan), where=ok)
-    return bearings * scale[..., None], ok
 
 
 def box_strip(box_xyxy: Sequence[float]) -> FloatArray:
