@@ -30,15 +30,24 @@ Field encodings (the choice the paper leaves open, written down here):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import torch
+from numpy.typing import NDArray
 from torch import Tensor
 
+from inspector.geometry.lift import lift_tip, scale_pixels, unproject_uvz
+
+from .fields import FieldComponent, LiftContext, Lifted, LiftState
 from .ops import cxcywh_to_xyxy, xyxy_to_cxcywh
 
+FloatArray = NDArray[np.float64]
+
 __all__ = [
+    "AXIS_RANGES",
     "AxisBinCoder",
     "BoxCoder",
     "EulerCoder",
@@ -47,17 +56,10 @@ __all__ = [
     "KeypointCoder",
     "OrientationBinCoder",
     "QuatCoder",
+    "RayAxisBinCoder",
+    "StereoTipCoder",
     "UVZCoder",
-    "AXIS_RANGES",
 ]
-
-# (low, high) of each Euler angle, radians.
-AXIS_RANGES: dict[str, tuple[float, float]] = {
-    "yaw": (-math.pi, math.pi),
-    "pitch": (-math.pi / 2, math.pi / 2),
-    "roll": (-math.pi, math.pi),
-}
-_AXIS_INDEX = {"yaw": 0, "pitch": 1, "roll": 2}
 
 
 class BoxCoder:
@@ -104,35 +106,55 @@ class BoxCoder:
 
 
 # --------------------------------------------------------------------------------------------
-# Field components. ``targets`` given to ``encode`` is a dict of per-GT tensors (rows matched to
-# ``anchors``): "tip_uv" (N, C, 2) pixels of the network input, "tip_z" (N, C) metres,
-# "q_xyzw" (N, C, 4), "ypr" (N, C, 3) radians, "keypoints_uvz" (N, C, K, 3); C = 2 cameras.
+# Position components. ``targets`` given to ``encode`` is a dict of per-GT tensors (rows matched
+# to ``anchors``): "tip_uv" (N, C, 2) pixels of the network input, "tip_z" (N, C) metres,
+# "tip_range" (N, C) metres, "q_xyzw" (N, C, 4), "ypr" (N, C, 3) radians, "ypr_ray" (N, C, 3)
+# radians, "keypoints_uvz" (N, C, K, 3); C = 2 cameras.
 
 
-@dataclass(frozen=True)
-class FieldComponent:
-    """One group of fields. ``loss`` is "smooth_l1" (regression) or "bce" (one-hot bins)."""
+def _np(fields: Mapping[str, Any], name: str) -> FloatArray:
+    return np.asarray(fields[name], dtype=np.float64)
 
-    name: str
-    size: int
-    loss: str
 
-    def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:  # pragma: no cover
-        raise NotImplementedError
-
-    def decode(self, rel: Tensor, anchors: Tensor) -> dict[str, Tensor]:  # pragma: no cover
-        raise NotImplementedError
+def lift_cam0_tip(
+    uv: FloatArray, depth: float, ctx: LiftContext, state: LiftState, *, depth_kind: str
+) -> None:
+    """Sets ``state.tip_cam0_xyz`` and ``tip_flag`` from cam0 pixels and a depth (the one rule of
+    ``inspector.geometry.lift.lift_tip``)."""
+    lifted = lift_tip(ctx.rig.cam0, uv, depth, depth_kind=depth_kind, max_range_m=ctx.max_range_m)
+    state.tip_cam0_xyz = np.asarray(lifted.points, dtype=np.float64)
+    state.tip_flag = lifted.flag_names()[0]
 
 
 @dataclass(frozen=True)
 class UVZCoder(FieldComponent):
-    """Tip (t_u, t_v[, t_z]) of camera ``cam`` relative to the default box (module docstring)."""
+    """Tip (t_u, t_v[, t_z]) of camera ``cam`` relative to the default box (module docstring).
+
+    Lifting: the tip of camera ``cam`` in its pixels; cam0's (u, v, z) also gives the 3D tip,
+    P = b(u, v) z / b_z (``inspector.geometry.lift.lift_tip`` with a z depth).
+    """
 
     cam: int = 0
     with_z: bool = True
     image_height: float = 240.0
     w_uv: float = 10.0
     w_z: float = 1.0
+
+    @property
+    def predicts_position(self) -> bool:  # type: ignore[override]
+        return self.with_z and self.cam == 0
+
+    @property
+    def title(self) -> str:
+        return f"tip (u, v{', z' if self.with_z else ''}) in cam{self.cam}"
+
+    @property
+    def tip_cams(self) -> tuple[int, ...]:
+        return (self.cam,)
+
+    def field_names(self) -> list[str | None]:
+        c = self.cam
+        return [f"t_u{c}", f"t_v{c}"] + ([f"t_z{c}"] if self.with_z else [])
 
     def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
         uv = targets["tip_uv"][:, self.cam]
@@ -154,16 +176,54 @@ class UVZCoder(FieldComponent):
             out[f"tip_z{self.cam}"] = rel[..., 2] / self.w_z * (anchors[:, 3] / self.image_height)
         return out
 
+    def lift(self, fields: Mapping[str, FloatArray], ctx: LiftContext, state: LiftState) -> None:
+        c = self.cam
+        state.tip_uv[c] = _np(fields, f"tip_uv{c}")
+        if self.with_z:
+            state.tip_z[c] = float(_np(fields, f"tip_z{c}"))
+            if c == 0:
+                lift_cam0_tip(state.tip_uv[0], state.tip_z[0], ctx, state, depth_kind="z")
+
+    def record_fields(
+        self, fields: Mapping[str, FloatArray], lifted: Lifted, scale: float
+    ) -> dict[str, Any]:
+        c = self.cam
+        out: dict[str, Any] = {f"tip_uv{c}": scale_pixels(lifted.tip_uv[c], 1.0 / scale).tolist()}
+        if self.with_z:
+            out[f"tip_z{c}"] = float(lifted.tip_z[c])
+        return out
+
 
 @dataclass(frozen=True)
 class KeypointCoder(FieldComponent):
-    """(t_u, t_v, t_z) of each of ``num_points`` controller keypoints in camera ``cam``."""
+    """(t_u, t_v, t_z) of each of ``num_points`` controller keypoints in camera ``cam``.
+
+    Keypoint 0 is the tip. Lifting (cam0): the tip from keypoint 0, the orientation from a
+    plane fitted to the lifted keypoints (``inspector.labelling.cube.orientation_from_keypoints``)
+    when every keypoint lifts validly.
+    """
 
     cam: int = 0
     num_points: int = 4
     image_height: float = 240.0
     w_uv: float = 10.0
     w_z: float = 1.0
+
+    @property
+    def predicts_position(self) -> bool:  # type: ignore[override]
+        return self.cam == 0
+
+    @property
+    def predicts_orientation(self) -> bool:  # type: ignore[override]
+        return self.cam == 0
+
+    @property
+    def title(self) -> str:
+        return f"{self.num_points} keypoints (u, v, z) in cam{self.cam}"
+
+    @property
+    def tip_cams(self) -> tuple[int, ...]:
+        return (self.cam,)
 
     def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
         k = targets["keypoints_uvz"][:, self.cam]  # (N, K, 3)
@@ -186,103 +246,27 @@ class KeypointCoder(FieldComponent):
         z = r[..., 2] / self.w_z * (a[..., 3] / self.image_height)
         return {f"keypoints_uvz{self.cam}": torch.stack((u, v, z), dim=-1)}
 
+    def lift(self, fields: Mapping[str, FloatArray], ctx: LiftContext, state: LiftState) -> None:
+        c = self.cam
+        kp = _np(fields, f"keypoints_uvz{c}")
+        state.extras.setdefault("keypoints_uvz", {})[c] = kp
+        state.tip_uv[c] = kp[0, :2]
+        state.tip_z[c] = float(kp[0, 2])
+        if c != 0:
+            return
+        lift_cam0_tip(kp[0, :2], float(kp[0, 2]), ctx, state, depth_kind="z")
+        pts, ok = unproject_uvz(ctx.rig.cam0, kp[:, :2], kp[:, 2], max_range_m=ctx.max_range_m)
+        if np.all(ok):
+            from inspector.labelling.cube import orientation_from_keypoints
 
-@dataclass(frozen=True)
-class QuatCoder(FieldComponent):
-    """Quaternion (qx, qy, qz, qw) of R_cam<i>_tip, hemisphere qw >= 0; decoded normalised."""
+            state.R_cam0_tip = orientation_from_keypoints(pts[None])[0, :3, :3]
 
-    cam: int = 0
-
-    def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
-        q = targets["q_xyzw"][:, self.cam]
-        return torch.where(q[:, 3:4] < 0, -q, q)
-
-    def decode(self, rel: Tensor, anchors: Tensor) -> dict[str, Tensor]:
-        q = rel / rel.norm(dim=-1, keepdim=True).clamp(min=1e-8)
-        return {f"q_xyzw{self.cam}": torch.where(q[..., 3:4] < 0, -q, q)}
-
-
-@dataclass(frozen=True)
-class EulerCoder(FieldComponent):
-    """(yaw, pitch, roll) radians of R_cam<i>_tip, regressed as is."""
-
-    cam: int = 0
-
-    def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
-        return targets["ypr"][:, self.cam]
-
-    def decode(self, rel: Tensor, anchors: Tensor) -> dict[str, Tensor]:
-        return {f"ypr{self.cam}": rel}
-
-
-def _bin_of(angle: Tensor, axis: str, bins: int) -> Tensor:
-    lo, hi = AXIS_RANGES[axis]
-    idx = torch.floor((angle - lo) / (hi - lo) * bins).long()
-    return idx.clamp(0, bins - 1)
-
-
-def _bin_centre(idx: Tensor, axis: str, bins: int) -> Tensor:
-    lo, hi = AXIS_RANGES[axis]
-    return lo + (idx.to(torch.float32) + 0.5) * (hi - lo) / bins
-
-
-@dataclass(frozen=True)
-class OrientationBinCoder(FieldComponent):
-    """One class per cell of a ``bins_per_axis``^3 grid over (yaw, pitch, roll) of cam0.
-
-    Cell index = (i_yaw * b + i_pitch) * b + i_roll. Decoding gives the cell probabilities
-    (sigmoid of the logits), the arg-max cell and its centre angles.
-    """
-
-    bins_per_axis: int = 3
-
-    def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
-        ypr = targets["ypr"][:, 0]
-        b = self.bins_per_axis
-        idx = (_bin_of(ypr[:, 0], "yaw", b) * b + _bin_of(ypr[:, 1], "pitch", b)) * b + _bin_of(
-            ypr[:, 2], "roll", b
-        )
-        return torch.nn.functional.one_hot(idx, b**3).to(ypr.dtype)
-
-    def decode(self, rel: Tensor, anchors: Tensor) -> dict[str, Tensor]:
-        b = self.bins_per_axis
-        probs = torch.sigmoid(rel)
-        idx = probs.argmax(dim=-1)
-        ypr = torch.stack(
-            (
-                _bin_centre(idx // (b * b), "yaw", b),
-                _bin_centre((idx // b) % b, "pitch", b),
-                _bin_centre(idx % b, "roll", b),
-            ),
-            dim=-1,
-        )
-        return {"bin_probs": probs, "bin": idx, "ypr0": ypr}
-
-
-@dataclass(frozen=True)
-class AxisBinCoder(FieldComponent):
-    """``bins`` classes per Euler axis of cam0, each axis its own one-hot group."""
-
-    axes: tuple[str, ...] = ("yaw", "pitch", "roll")
-    bins: int = 20
-
-    def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
-        ypr = targets["ypr"][:, 0]
-        groups = [
-            torch.nn.functional.one_hot(_bin_of(ypr[:, _AXIS_INDEX[a]], a, self.bins), self.bins)
-            for a in self.axes
-        ]
-        return torch.cat(groups, dim=-1).to(ypr.dtype)
-
-    def decode(self, rel: Tensor, anchors: Tensor) -> dict[str, Tensor]:
-        out: dict[str, Tensor] = {}
-        for i, a in enumerate(self.axes):
-            p = torch.sigmoid(rel[..., i * self.bins : (i + 1) * self.bins])
-            idx = p.argmax(dim=-1)
-            out[f"{a}_bin_probs"] = p
-            out[f"{a}_bin"] = idx
-            out[f"{a}0"] = _bin_centre(idx, a, self.bins)
-        return out
+    def record_fields(
+        self, fields: Mapping[str, FloatArray], lifted: Lifted, scale: float
+    ) -> dict[str, Any]:
+        kp = np.array(lifted.extras["keypoints_uvz"][self.cam], dtype=np.float64)
+        kp[:, :2] = scale_pixels(kp[:, :2], 1.0 / scale)
+        return {f"keypoints_uvz{self.cam}": kp.tolist()}
 
 
 class FieldCoder:
@@ -313,6 +297,40 @@ class FieldCoder:
             out.update(c.decode(rel[..., s], anchors))
         return out
 
+    def field_loss(self, pred: Tensor, target: Tensor, known: Tensor) -> Tensor:
+        """Summed L_fields of (M, k) predictions: each component's own loss on its slice."""
+        total = pred.new_zeros(())
+        for c, s in zip(self.components, self.slices, strict=True):
+            total = total + c.field_loss(pred[:, s], target[:, s], known[:, s])
+        return total
+
     def loss_groups(self) -> list[tuple[str, slice]]:
         """(loss kind, slice of the fields) of each component."""
         return [(c.loss, s) for c, s in zip(self.components, self.slices, strict=True)]
+
+    def field_names(self) -> list[str | None]:
+        """Every field's name (``t_u0`` ...; None where the field is no audit target)."""
+        return [n for c in self.components for n in c.field_names()]
+
+
+# The orientation and stereo-tip components live in their own modules; they are part of this
+# module's public surface.
+from .orientation import (  # noqa: E402
+    AXIS_RANGES as AXIS_RANGES,
+)
+from .orientation import (  # noqa: E402
+    AxisBinCoder as AxisBinCoder,
+)
+from .orientation import (  # noqa: E402
+    EulerCoder as EulerCoder,
+)
+from .orientation import (  # noqa: E402
+    OrientationBinCoder as OrientationBinCoder,
+)
+from .orientation import (  # noqa: E402
+    QuatCoder as QuatCoder,
+)
+from .orientation import (  # noqa: E402
+    RayAxisBinCoder as RayAxisBinCoder,
+)
+from .stereo_tip import StereoTipCoder as StereoTipCoder  # noqa: E402

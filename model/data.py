@@ -177,7 +177,7 @@ def load_sequence(
         except (TypeError, ValueError):
             user = -1
         seq_id = reader.sequence_id
-        R_cam1_cam0 = rig.T_cam1_cam0[:3, :3]
+        T_cam1_cam0 = rig.T_cam1_cam0
         ts_frames = reader.timestamps_ns
         if seen_frames is not None:
             seen_frames[seq_id] = {int(t) for t in ts_frames}
@@ -205,7 +205,7 @@ def load_sequence(
                 t = frame_targets(
                     lab,
                     scale=scale,
-                    R_cam1_cam0=R_cam1_cam0,
+                    T_cam1_cam0=T_cam1_cam0,
                     num_keypoints=num_keypoints,
                     input_size=input_size,
                 )
@@ -231,8 +231,10 @@ def load_sequence(
         "box_xyxy": np.zeros((0, 2, 4)),
         "tip_uv": np.zeros((0, 2, 2)),
         "tip_z": np.zeros((0, 2)),
+        "tip_range": np.zeros((0, 2)),
         "q_xyzw": np.zeros((0, 2, 4)),
         "ypr": np.zeros((0, 2, 3)),
+        "ypr_ray": np.zeros((0, 2, 3)),
         "keypoints_uvz": np.zeros((0, 2, k, 3)),
         "T_cam0_tip": np.zeros((0, 4, 4)),
         "frame_index": np.zeros(0, np.int64),

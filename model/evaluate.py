@@ -1,8 +1,20 @@
 """The paper's tables for a model on a set of frames (``inspector eval``).
 
 uv errors are reported in pixels of the 640x480 image (the network sees 320x240: errors are
-scaled by 640 / input width), xyz in metres in cam0, angles in radians. Field errors are over
-the paper's true positives at t_IOU = 0.05. See ``model.metrics`` for the two detection figures.
+scaled by 640 / input width), positions in metres in cam0, angles in radians. Field errors are
+over the paper's true positives at t_IOU = 0.05. See ``model.metrics`` for the two detection
+figures. Metric names, the same in every table, card, view and review page:
+
+- **xyz MAE (per axis)** / **xyz RMSE (per axis)**: the paper's figures, the mean over x, y
+  and z of the absolute (squared) coordinate errors (JSON ``fields.xyz_m``);
+- **3D error (mean / median / p95 distance)**: the Euclidean distance between the predicted and
+  the labelled tip (JSON ``fields.error_3d_m``); the review queue's 30 mm rule uses it;
+- **yaw / pitch / roll MAE**: absolute wrapped angle errors of ``ypr_from_R`` (``fields.ypr_rad``).
+
+A true positive whose 3D tip fails the lifting rule (``inspector.geometry.lift``: non-finite,
+outside the valid field of view, behind the camera, too far) is never dropped: it is counted
+per reason in ``error_3d_m.flagged``, as a miss (an infinite distance) in the median, p95 and
+the share over 30 mm, and left out of the means (which say over how many frames they are).
 """
 
 from __future__ import annotations
@@ -12,15 +24,16 @@ from typing import Any
 
 import numpy as np
 
+from inspector.geometry.lift import LIFT_FLAGS, MAX_RANGE_M
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import ypr_from_R
 
+from .fields import LiftContext
 from .frames import FrameSet
-from .inference import lift_detection, run_frames
+from .inference import detection_fields, lift_detection, run_frames
 from .metrics import (
     T_C,
     average_precision,
-    bin_map,
     classify_samples,
     error_stats,
     paper_precision,
@@ -30,10 +43,20 @@ from .ops import box_iou
 from .postprocess import Detections
 from .variants import SSDAFParts
 
-__all__ = ["IOU_THRESHOLDS", "evaluate", "evaluate_detections", "format_tables", "input_rigs"]
+__all__ = [
+    "FAR_MM",
+    "IOU_THRESHOLDS",
+    "error_3d_summary",
+    "evaluate",
+    "evaluate_detections",
+    "format_tables",
+    "input_rigs",
+]
 
 IOU_THRESHOLDS = (0.05, 0.25, 0.5)
 REPORT_WIDTH = 640
+#: The review queue's rule (paper §3.2): a 3D error above this many mm.
+FAR_MM = 30.0
 
 
 def input_rigs(frames: FrameSet) -> list[StereoRig]:
@@ -57,17 +80,61 @@ def _ious(frames: FrameSet, dets: list[Detections]) -> tuple[np.ndarray, list[np
     return np.asarray(top), per
 
 
+def _gate_point(xyz: np.ndarray, max_range_m: float) -> str:
+    """The lifting rule's flag for a point from elsewhere (the triangulation baseline)."""
+    if not np.all(np.isfinite(xyz)):
+        return "non_finite"
+    if float(np.linalg.norm(xyz)) > max_range_m:
+        return "too_far"
+    return "behind_camera" if xyz[2] <= 0.0 else ""
+
+
+def error_3d_summary(dist_m: np.ndarray, flags: list[str]) -> dict[str, Any]:
+    """The 3D error figures of true positives (module docstring).
+
+    Args:
+        dist_m: (N,) distances, metres, of the TPs whose tip passed the lifting rule.
+        flags: the flag of every other TP (one entry each).
+
+    Returns:
+        {"mean", "median", "p95" (metres), "over_30mm" (count), "over_30mm_share",
+        "n" (TPs with a 3D tip), "valid", "flagged" {flag: count}, "flagged_total"}.
+    """
+    d = np.asarray(dist_m, np.float64)
+    n_flag = len(flags)
+    every = np.concatenate([d, np.full(n_flag, np.inf)])
+    n = len(every)
+    counts = {f: flags.count(f) for f in LIFT_FLAGS[1:] if f in flags}
+    over = int(np.sum(d > FAR_MM / 1000.0)) + n_flag
+    return {
+        "mean": float(d.mean()) if len(d) else float("nan"),
+        "median": float(np.quantile(every, 0.5, method="inverted_cdf")) if n else float("nan"),
+        "p95": float(np.quantile(every, 0.95, method="inverted_cdf")) if n else float("nan"),
+        "over_30mm": over,
+        "over_30mm_share": over / n if n else float("nan"),
+        "n": n,
+        "valid": int(len(d)),
+        "flagged": counts,
+        "flagged_total": n_flag,
+    }
+
+
 def evaluate_detections(
     parts: SSDAFParts,
     frames: FrameSet,
     dets: list[Detections],
     *,
     xyz_override: np.ndarray | None = None,
+    depth_mode: str = "fused",
+    max_range_m: float = MAX_RANGE_M,
 ) -> dict[str, Any]:
     """Metrics of precomputed detections (one per frame, cam0 / stereo input).
 
     Args:
-        xyz_override: (N, 3) tip in cam0 from elsewhere (the triangulation baseline).
+        xyz_override: (N, 3) tip in cam0 from elsewhere (the triangulation baseline), checked
+            by the same rule (non-finite, too far, behind).
+        depth_mode: stereo-tip components' depth ("fused", "triangulated", "regressed").
+        max_range_m: the lifting rule's range limit.
     """
     n = len(frames)
     has_gt = frames.has_box[:, 0].astype(bool)
@@ -97,41 +164,35 @@ def evaluate_detections(
         }
     res["detection"] = det
     tp = classify_samples(has_gt, score, iou, t_iou=IOU_THRESHOLDS[0]) == "TP"
+    tp_idx = np.flatnonzero(tp)
     rigs = input_rigs(frames)
     s_px = REPORT_WIDTH / frames.input_size[1]
     uv_err: dict[int, list] = {0: [], 1: []}
-    xyz_err, ang_err = [], []
-    bins_p, bins_gt = [], []
-    axis_p: dict[str, list] = {"yaw": [], "pitch": [], "roll": []}
-    axis_gt: dict[str, list] = {"yaw": [], "pitch": [], "roll": []}
-    for i in np.flatnonzero(tp):
+    xyz_err: list[np.ndarray] = []
+    flags: list[str] = []
+    ang_err = []
+    tp_fields = []
+    has_3d = xyz_override is not None or parts.has_z
+    for i in tp_idx:
         rig = rigs[int(frames.seq_index[i])]
-        lifted = lift_detection(parts, dets[i], 0, [rig.cam0, rig.cam1])
-        for c, uv in lifted["tip_uv"].items():
+        ctx = LiftContext(rig, max_range_m=max_range_m, depth_mode=depth_mode)
+        lifted = lift_detection(parts, dets[i], 0, ctx)
+        tp_fields.append(detection_fields(dets[i], 0))
+        for c, uv in lifted.tip_uv.items():
             uv_err[c].append((uv - frames.tip_uv[i, c]) * s_px)
-        xyz = xyz_override[i] if xyz_override is not None else lifted["tip_cam0_xyz"]
-        if xyz is not None:
-            xyz_err.append(np.asarray(xyz) - frames.T_cam0_tip[i, :3, 3])
-        if lifted["ypr"] is not None:
+        if xyz_override is not None:
+            xyz, flag = np.asarray(xyz_override[i], np.float64), ""
+            flag = _gate_point(xyz, max_range_m)
+        else:
+            xyz, flag = lifted.tip_cam0_xyz, lifted.tip_flag
+        if has_3d and xyz is not None:
+            if flag == "":
+                xyz_err.append(np.asarray(xyz) - frames.T_cam0_tip[i, :3, 3])
+            else:
+                flags.append(str(flag))
+        if lifted.ypr is not None:
             gt = np.array(ypr_from_R(frames.T_cam0_tip[i, :3, :3]))
-            ang_err.append(wrap_angle(lifted["ypr"] - gt))
-        if parts.orientation == "bins":
-            b = parts.field_coder.components[-1].bins_per_axis  # type: ignore[attr-defined]
-            from .coders import _bin_of
-
-            y = frames.ypr[i, 0]
-            g = (
-                int(_bin_of(_t(y[0]), "yaw", b)) * b + int(_bin_of(_t(y[1]), "pitch", b))
-            ) * b + int(_bin_of(_t(y[2]), "roll", b))
-            bins_p.append(dets[i].fields["bin_probs"][0].numpy())
-            bins_gt.append(g)
-        if parts.orientation == "axis_bins":
-            from .coders import _bin_of
-
-            for j, a in enumerate(("yaw", "pitch", "roll")):
-                if f"{a}_bin_probs" in dets[i].fields:
-                    axis_p[a].append(dets[i].fields[f"{a}_bin_probs"][0].numpy())
-                    axis_gt[a].append(int(_bin_of(_t(frames.ypr[i, 0, j]), a, 20)))
+            ang_err.append(wrap_angle(lifted.ypr - gt))
     fields: dict[str, Any] = {"true_positives": int(tp.sum())}
     for c in (0, 1):
         if uv_err[c]:
@@ -142,21 +203,21 @@ def evaluate_detections(
                 "rmse": st["rmse"],
                 "u_mae": st["mae_0"],
                 "v_mae": st["mae_1"],
-                "l2_mean": float(np.mean(np.linalg.norm(e, axis=1))),
+                "distance_mean": float(np.mean(np.linalg.norm(e, axis=1))),
                 "n": st["n"],
             }
-    if xyz_err:
-        st = error_stats(np.array(xyz_err))
-        e = np.array(xyz_err)
+    if has_3d:
+        e = np.array(xyz_err).reshape(-1, 3)
+        st = error_stats(e)
         fields["xyz_m"] = {
             "mae": st["mae"],
             "rmse": st["rmse"],
             "x_mae": st["mae_0"],
             "y_mae": st["mae_1"],
             "z_mae": st["mae_2"],
-            "l2_mean": _finite_mean(np.linalg.norm(e, axis=1)),
             "n": st["n"],
         }
+        fields["error_3d_m"] = error_3d_summary(np.linalg.norm(e, axis=1), flags)
     if ang_err:
         st = error_stats(np.array(ang_err))
         fields["ypr_rad"] = {
@@ -165,32 +226,23 @@ def evaluate_detections(
             "roll_mae": st["mae_2"],
             "n": st["n"],
         }
-    if bins_gt:
-        fields["bin_map"] = bin_map(np.array(bins_p), np.array(bins_gt))
-    for a in axis_p:
-        if axis_gt[a]:
-            fields[f"{a}_bin_map"] = bin_map(np.array(axis_p[a]), np.array(axis_gt[a]))
+    for comp in parts.components:
+        fields.update(comp.metrics(tp_fields, frames, tp_idx))
     res["fields"] = fields
     return res
 
 
-def _finite_mean(v: np.ndarray) -> float:
-    v = v[np.isfinite(v)]
-    return float(v.mean()) if len(v) else float("nan")
-
-
-def _t(v: float):  # noqa: ANN202 - a scalar tensor for the coders' helpers
-    import torch
-
-    return torch.tensor(float(v))
-
-
 def evaluate(
-    parts: SSDAFParts, frames: FrameSet, *, runtime=None, batch_size: int = 16
-) -> dict[str, Any]:  # noqa: ANN001
+    parts: SSDAFParts,
+    frames: FrameSet,
+    *,
+    runtime: Any = None,
+    batch_size: int = 16,
+    depth_mode: str = "fused",
+) -> dict[str, Any]:
     """Runs the model over ``frames`` and computes the paper's tables."""
     dets = run_frames(parts, frames, runtime=runtime, batch_size=batch_size)
-    return evaluate_detections(parts, frames, dets)
+    return evaluate_detections(parts, frames, dets, depth_mode=depth_mode)
 
 
 def _f(v: Any, nd: int = 4) -> str:
@@ -199,8 +251,14 @@ def _f(v: Any, nd: int = 4) -> str:
     return f"{v:.{nd}f}"
 
 
+def _mm(v: Any) -> str:
+    if v is None or not math.isfinite(v):
+        return "–" if v is None or math.isnan(v) else "inf"
+    return f"{1000 * v:.1f}"
+
+
 def format_tables(res: dict[str, Any]) -> str:
-    """The tables as text, in the paper's columns."""
+    """The tables as text, in the paper's columns and the project's metric names."""
     lines = [f"{res['model']} on {res['frames']} frames ({res['frames_with_box']} with a box)"]
     lines.append("detection   paper mAP (precision at t_c=0.0001)   AP (over scores)   TP/FP/TN/FN")
     for t, d in res["detection"].items():
@@ -215,13 +273,21 @@ def format_tables(res: dict[str, Any]) -> str:
             u = f[f"uv{c}_px"]
             lines.append(
                 f"  cam{c} uv MAE {_f(u['mae'], 2)} px  RMSE {_f(u['rmse'], 2)} px"
-                f"  (640x480 pixels; mean distance {_f(u['l2_mean'], 2)} px)"
+                f"  (640x480 pixels; mean distance {_f(u['distance_mean'], 2)} px)"
             )
     if "xyz_m" in f:
         x = f["xyz_m"]
         lines.append(
-            f"  xyz MAE {_f(x['mae'])} m  RMSE {_f(x['rmse'])} m  (x {_f(x['x_mae'])},"
-            f" y {_f(x['y_mae'])}, z {_f(x['z_mae'])}; mean distance {_f(x['l2_mean'])})"
+            f"  xyz MAE (per axis) {_f(x['mae'])} m  xyz RMSE (per axis) {_f(x['rmse'])} m"
+            f"  (x {_f(x['x_mae'])}, y {_f(x['y_mae'])}, z {_f(x['z_mae'])}; n {x['n']})"
+        )
+    if "error_3d_m" in f:
+        e = f["error_3d_m"]
+        flagged = ", ".join(f"{k} {v}" for k, v in e["flagged"].items()) or "none"
+        lines.append(
+            f"  3D error (mean / median / p95 distance) {_mm(e['mean'])} / {_mm(e['median'])} /"
+            f" {_mm(e['p95'])} mm; over {FAR_MM:.0f} mm: {e['over_30mm']} of {e['n']}"
+            f" ({_f(100 * e['over_30mm_share'], 1)} %); flagged tips (misses): {flagged}"
         )
     if "ypr_rad" in f:
         y = f["ypr_rad"]

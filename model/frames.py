@@ -26,11 +26,15 @@ TARGET_FIELDS = (
     "box_xyxy",
     "tip_uv",
     "tip_z",
+    "tip_range",
     "q_xyzw",
     "ypr",
+    "ypr_ray",
     "keypoints_uvz",
     "T_cam0_tip",
 )
+# Per-camera targets handed to the loss (``model.loss.Target``), camera axis second.
+PER_CAMERA_TARGETS = ("tip_uv", "tip_z", "tip_range", "q_xyzw", "ypr", "ypr_ray", "keypoints_uvz")
 _ARRAYS = ("images", *TARGET_FIELDS, "seq_index", "frame_index", "timestamp_ns")
 
 
@@ -65,8 +69,8 @@ class FrameSet:
         images: (N, 2, H, W) uint8 cam0 and cam1 images at the input size.
         has_box: (N, 2) bool, the frame has a GT box in cam0 / cam1 (cam0's decides whether a
             stereo sample is a positive); box_xyxy (N, 2, 4) per camera (NaN without);
-            tip_uv (N, 2, 2); tip_z (N, 2); q_xyzw (N, 2, 4); ypr (N, 2, 3);
-            keypoints_uvz (N, 2, K, 3); T_cam0_tip (N, 4, 4) (float64).
+            tip_uv (N, 2, 2); tip_z (N, 2); tip_range (N, 2); q_xyzw (N, 2, 4); ypr (N, 2, 3);
+            ypr_ray (N, 2, 3); keypoints_uvz (N, 2, K, 3); T_cam0_tip (N, 4, 4) (float64).
         seq_index: (N,) int index into ``sequences``; frame_index (N,), timestamp_ns (N,) int64.
         sequences: the sequences the frames came from.
     """
@@ -76,8 +80,10 @@ class FrameSet:
     box_xyxy: NDArray[np.float64]
     tip_uv: NDArray[np.float64]
     tip_z: NDArray[np.float64]
+    tip_range: NDArray[np.float64]
     q_xyzw: NDArray[np.float64]
     ypr: NDArray[np.float64]
+    ypr_ray: NDArray[np.float64]
     keypoints_uvz: NDArray[np.float64]
     T_cam0_tip: NDArray[np.float64]
     seq_index: NDArray[np.int64]
@@ -136,6 +142,15 @@ class FrameSet:
         import json
 
         with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in _ARRAYS if k not in z.files]
+            if missing:
+                from inspector.errors import ModelError
+
+                raise ModelError(
+                    f"frame cache lacks {', '.join(missing)} (written by an older version): "
+                    "delete it to rebuild it",
+                    path=path,
+                )
             arrays = {k: z[k] for k in _ARRAYS}
             seqs = [SequenceInfo(**d) for d in json.loads(str(z["sequences"]))]
         return cls(**arrays, sequences=seqs)
@@ -178,7 +193,7 @@ class FrameSet:
                 if has
                 else torch.zeros((0, 4), dtype=torch.float32),
             }
-            for k in ("tip_uv", "tip_z", "q_xyzw", "ypr", "keypoints_uvz"):
+            for k in PER_CAMERA_TARGETS:
                 v = getattr(self, k)[i][order]
                 t[k] = torch.from_numpy(np.ascontiguousarray(v[None]).astype(np.float32)).expand(
                     t["boxes"].shape[0], *v.shape

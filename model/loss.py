@@ -15,8 +15,9 @@ from .ssd import SSDAFOutput
 __all__ = ["LossOutput", "SSDAFLoss", "Target"]
 
 # A per-image target: "boxes" (G, 4) xyxy pixels of the network input, and per-GT field values
-# "tip_uv" (G, C, 2), "tip_z" (G, C), "q_xyzw" (G, C, 4), "ypr" (G, C, 3),
-# "keypoints_uvz" (G, C, K, 3) (only those the variant's coder reads must be present).
+# "tip_uv" (G, C, 2), "tip_z" (G, C), "tip_range" (G, C), "q_xyzw" (G, C, 4), "ypr" (G, C, 3),
+# "ypr_ray" (G, C, 3), "keypoints_uvz" (G, C, K, 3) (only those the variant's coder reads must
+# be present).
 Target = dict[str, Tensor]
 
 
@@ -37,8 +38,8 @@ class SSDAFLoss:
     - L_conf: binary cross-entropy of the class logit, over matched boxes and the hardest
       negatives: ``neg_to_pos_ratio`` (3) per positive in each image, and at least
       ``min_negatives`` in an image (an image without GT still teaches "nothing here").
-    - L_fields: Smooth L1 for regressed fields, binary cross-entropy (summed over bins) for
-      binned fields, over matched boxes.
+    - L_fields: each field component's own loss over matched boxes (Smooth L1 for regressed
+      fields, binary cross-entropy summed over bins for binned fields; see the components).
     - all divided by n = number of matched boxes in the batch (at least 1); alpha = beta = 1.
     """
 
@@ -102,15 +103,8 @@ class SSDAFLoss:
                 pred = outputs.field_regression[i, fg]
                 # A label that is missing (NaN, e.g. cam1's tip behind the camera) is ignored.
                 known = torch.isfinite(field_t)
-                field_t = torch.where(known, field_t, torch.zeros_like(field_t))
-                for kind, s in self.field_coder.loss_groups():
-                    if kind == "bce":
-                        per = F.binary_cross_entropy_with_logits(
-                            pred[:, s], field_t[:, s], reduction="none"
-                        )
-                    else:
-                        per = F.smooth_l1_loss(pred[:, s], field_t[:, s], reduction="none")
-                    field_loss = field_loss + (per * known[:, s]).sum()
+                # Each component owns its loss (Smooth L1, BCE, likelihood of its scales).
+                field_loss = field_loss + self.field_coder.field_loss(pred, field_t, known)
         cls_t = torch.stack(cls_targets)  # (B, A)
         logits = outputs.cls_logits[..., 0]
         cls_all = F.binary_cross_entropy_with_logits(logits, cls_t, reduction="none")

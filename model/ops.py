@@ -6,6 +6,7 @@ says otherwise; ``cxcywh`` is ``(cx, cy, w, h)``.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -49,13 +50,16 @@ def cxcywh_to_xyxy(boxes: Tensor) -> Tensor:
     return torch.stack((cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2), dim=-1)
 
 
-def nms(boxes: Tensor, scores: Tensor, iou_threshold: float) -> Tensor:
+def nms(
+    boxes: Tensor, scores: Tensor, iou_threshold: float, *, max_keep: int | None = None
+) -> Tensor:
     """Greedy non-maximum suppression, as ``torchvision.ops.nms``.
 
     Args:
         boxes: (N, 4) xyxy boxes.
         scores: (N,) scores.
         iou_threshold: a box is dropped when its IoU with a kept, higher-scoring box is above it.
+        max_keep: stop once this many boxes are kept (the same first boxes as without it).
 
     Returns:
         (K,) int64 indices of the kept boxes, by decreasing score.
@@ -63,14 +67,17 @@ def nms(boxes: Tensor, scores: Tensor, iou_threshold: float) -> Tensor:
     if boxes.numel() == 0:
         return torch.empty(0, dtype=torch.int64, device=boxes.device)
     order = torch.argsort(scores, descending=True, stable=True)
-    iou = box_iou(boxes[order], boxes[order])
+    over = (box_iou(boxes[order], boxes[order]) > iou_threshold).cpu().numpy()
     n = order.numel()
-    suppressed = torch.zeros(n, dtype=torch.bool, device=boxes.device)
+    limit = n if max_keep is None else max_keep
+    suppressed = np.zeros(n, dtype=bool)
     keep: list[int] = []
-    # A Python loop over candidates: post-processing sees at most a few hundred boxes per image.
+    # A Python loop over candidates (numpy rows: a few µs each); at most a few hundred boxes.
     for i in range(n):
         if suppressed[i]:
             continue
         keep.append(i)
-        suppressed |= iou[i] > iou_threshold
+        if len(keep) >= limit:
+            break
+        suppressed |= over[i]
     return order[torch.tensor(keep, dtype=torch.int64, device=boxes.device)]

@@ -172,8 +172,14 @@ def run_evaluation(
     runtime=None,  # noqa: ANN001
     triangulate: bool = False,
     batch_size: int = 16,
+    depth_mode: str = "fused",
 ) -> dict[str, Any]:
-    """The paper's tables for a checkpoint on ``frames`` (restricted to ``users``)."""
+    """The paper's tables for a checkpoint on ``frames`` (restricted to ``users``).
+
+    Args:
+        depth_mode: how stereo-tip variants set the depth ("fused", "triangulated",
+            "regressed"; ``model.fields.LiftContext``).
+    """
     parts, payload = load_parts(ckpt)
     if users is None:
         held = (payload.get("extra") or {}).get("test_users") or []
@@ -189,7 +195,8 @@ def run_evaluation(
         res["model"] = f"{parts.title} x2 + triangulation"
     else:
         dets = run_frames(parts, frames, runtime=runtime, batch_size=batch_size)
-        res = evaluate_detections(parts, frames, dets)
+        res = evaluate_detections(parts, frames, dets, depth_mode=depth_mode)
+        res["depth_mode"] = depth_mode
     res["checkpoint"] = str(ckpt)
     res["checkpoint_sha256"] = file_sha256(ckpt)
     res["users"] = sorted({int(u) for u in frames.users})

@@ -47,7 +47,9 @@ class PostProcessor:
         score_thresh: detections below are dropped (0 keeps all).
         topk_candidates: best anchors considered before NMS.
         nms_thresh: IoU above which NMS suppresses a lower-scoring box.
-        detections_per_img: detections kept after NMS (the top-k of the prediction files).
+        detections_per_img: detections kept after NMS by default (the top-k of the prediction
+            files); a call's ``top_k`` overrides it for that call only (the post-processor is
+            shared, never changed by its callers).
     """
 
     def __init__(
@@ -70,8 +72,19 @@ class PostProcessor:
         self.detections_per_img = detections_per_img
 
     @torch.no_grad()
-    def __call__(self, outputs: SSDAFOutput, anchors: Tensor) -> list[Detections]:
-        """Detections for each image of the batch (B lists)."""
+    def __call__(
+        self, outputs: SSDAFOutput, anchors: Tensor, *, top_k: int | None = None
+    ) -> list[Detections]:
+        """Detections for each image of the batch (B lists).
+
+        Args:
+            outputs: raw head outputs of B images.
+            anchors: (A, 4) cxcywh default boxes.
+            top_k: detections kept per image (default ``detections_per_img``).
+        """
+        keep_n = self.detections_per_img if top_k is None else int(top_k)
+        if keep_n < 1:
+            raise ValueError(f"top_k must be at least 1, got {keep_n}")
         h, w = self.image_size
         scores_all = torch.sigmoid(outputs.cls_logits[..., 0])
         result = []
@@ -86,7 +99,7 @@ class PostProcessor:
             # The image spans [-0.5, W - 0.5] in pixel-centre coordinates, as the labels' boxes.
             boxes[:, 0::2] = boxes[:, 0::2].clamp(-0.5, w - 0.5)
             boxes[:, 1::2] = boxes[:, 1::2].clamp(-0.5, h - 0.5)
-            kept = nms(boxes, top_scores, self.nms_thresh)[: self.detections_per_img]
+            kept = nms(boxes, top_scores, self.nms_thresh, max_keep=keep_n)
             idx = idx[kept]
             fields = self.field_coder.decode(outputs.field_regression[i, idx], anchors[idx])
             result.append(Detections(boxes[kept], top_scores[kept], idx, fields))

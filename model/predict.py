@@ -8,13 +8,16 @@ message per frame, logged at the frame's timestamp, in the recording's pixel coo
      "box_xyxy": [x0, y0, x1, y1] | null, # its box, cam0
      "anchor_index": int | null,          # the default box it was decoded from
      "tip_uv0": [u, v] | null, "tip_z0": m | null, "tip_uv1": ..., "tip_z1": ...,
-     "tip_cam0_xyz": [x, y, z] | null,    # P = b(u, v) z / b_z with cam0's fisheye model, m
+     "tip_cam0_xyz": [x, y, z] | null,    # the lifted 3D tip in cam0, metres
+     "tip_flag": "" | "non_finite" | "outside_fov" | "behind_camera" | "too_far" | null,
+                                          # "" = the tip passed the lifting rule; else it is
+                                          # not to be trusted (null: no 3D tip in the variant)
      "q_cam0_tip_xyzw": [x, y, z, w] | null, "ypr_cam0_tip": [yaw, pitch, roll] | null,
      "detections": [                       # top-k after NMS, by decreasing score
         {"score", "box_xyxy", "anchor_index", "anchor_xyxy",
          "fields": {"tip_uv0", "tip_z0", "tip_uv1", "tip_z1", "keypoints_uvz0", ...,
-                    "bin", "yaw_bin", ...},  # the variant's decoded fields (model.coders names)
-         "tip_cam0_xyz", "q_cam0_tip_xyzw", "ypr_cam0_tip"}, ...]}
+                    "bin", "yaw_bin", ...},  # each field component's record_fields
+         "tip_cam0_xyz", "tip_flag", "q_cam0_tip_xyzw", "ypr_cam0_tip"}, ...]}
 
 Metadata ``prediction``: ``{"sequence_id" (of the source), "source", "model", "variant",
 "checkpoint", "checkpoint_sha256", "runtime", "top_k", "input_size", "anchors"}``. The
@@ -32,9 +35,11 @@ import numpy as np
 import torch
 
 from inspector.errors import InputError
+from inspector.geometry.lift import scale_pixels
+from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import q_xyzw_from_R
 
-from .inference import Runtime, lift_detection, torch_runtime
+from .inference import Runtime, detection_fields, lift_detection, torch_runtime
 from .postprocess import Detections
 from .variants import SSDAFParts
 
@@ -45,15 +50,9 @@ log = logging.getLogger(__name__)
 PRED_TOPIC = "/pred/frame"
 
 
-def _to_rec(uv: np.ndarray, scale: float) -> list[float]:
-    """Network-input pixels to the recording's (pixel-centre convention)."""
-    return ((np.asarray(uv, np.float64) + 0.5) / scale - 0.5).tolist()
-
-
 def _box_to_rec(xyxy: np.ndarray, scale: float) -> list[float]:
-    return [
-        c for corner in _to_rec(np.asarray(xyxy, np.float64).reshape(2, 2), scale) for c in corner
-    ]
+    """(4,) xyxy box in network-input pixels to the recording's."""
+    return scale_pixels(np.asarray(xyxy, np.float64).reshape(2, 2), 1.0 / scale).reshape(4).tolist()
 
 
 def _list(v: Any) -> Any:
@@ -66,38 +65,32 @@ def _list(v: Any) -> Any:
 
 
 def detection_record(
-    parts: SSDAFParts, det: Detections, k: int, cams_input: list[Any], scale: float
+    parts: SSDAFParts, det: Detections, k: int, rig_input: StereoRig, scale: float
 ) -> dict[str, Any]:
-    """The JSON record of detection ``k`` of a frame, in the recording's pixels."""
-    lifted = lift_detection(parts, det, k, cams_input)
+    """The JSON record of detection ``k`` of a frame, in the recording's pixels.
+
+    Args:
+        rig_input: the recording's rig scaled to the network input.
+        scale: network input width / recording width.
+    """
+    lifted = lift_detection(parts, det, k, rig_input)
+    fields_k = detection_fields(det, k)
     a = parts.model.anchors[int(det.anchor_idxs[k])].numpy().astype(np.float64)
     anchor_xyxy = np.array([a[0] - a[2] / 2, a[1] - a[3] / 2, a[0] + a[2] / 2, a[1] + a[3] / 2])
     fields: dict[str, Any] = {}
-    for c, uv in lifted["tip_uv"].items():
-        fields[f"tip_uv{c}"] = _to_rec(uv, scale)
-    for c, z in lifted["tip_z"].items():
-        fields[f"tip_z{c}"] = float(z)
-    for c, kp in lifted.get("keypoints_uvz", {}).items():
-        kp = np.asarray(kp, np.float64).copy()
-        kp[:, :2] = (kp[:, :2] + 0.5) / scale - 0.5
-        fields[f"keypoints_uvz{c}"] = kp.tolist()
-    if "bin" in lifted:
-        fields["bin"] = lifted["bin"]
-    for ax, b in lifted.get("axis_bins", {}).items():
-        fields[f"{ax}_bin"] = b
-    for name, v in det.fields.items():
-        if name.startswith("q_xyzw") or (name.startswith("ypr") and parts.orientation == "euler"):
-            fields[name] = v[k].tolist()
-    R = lifted["R_cam0_tip"]
+    for comp in parts.components:
+        fields.update(comp.record_fields(fields_k, lifted, scale))
+    R = lifted.R_cam0_tip
     return {
         "score": float(det.scores[k]),
         "box_xyxy": _box_to_rec(det.boxes[k].numpy(), scale),
         "anchor_index": int(det.anchor_idxs[k]),
         "anchor_xyxy": _box_to_rec(anchor_xyxy, scale),
         "fields": fields,
-        "tip_cam0_xyz": _list(lifted["tip_cam0_xyz"]),
+        "tip_cam0_xyz": _list(lifted.tip_cam0_xyz),
+        "tip_flag": lifted.tip_flag,
         "q_cam0_tip_xyzw": None if R is None else q_xyzw_from_R(R).tolist(),
-        "ypr_cam0_tip": _list(lifted["ypr"]),
+        "ypr_cam0_tip": _list(lifted.ypr),
     }
 
 
@@ -106,11 +99,11 @@ def frame_record(
     det: Detections,
     frame_index: int,
     timestamp_ns: int,
-    cams_input: list[Any],
+    rig_input: StereoRig,
     scale: float,
 ) -> dict[str, Any]:
     """The ``/pred/frame`` message of one frame (module docstring)."""
-    dets = [detection_record(parts, det, k, cams_input, scale) for k in range(len(det))]
+    dets = [detection_record(parts, det, k, rig_input, scale) for k in range(len(det))]
     top = dets[0] if dets else None
     rec: dict[str, Any] = {
         "frame_index": int(frame_index),
@@ -122,7 +115,7 @@ def frame_record(
     for c in (0, 1):
         rec[f"tip_uv{c}"] = top["fields"].get(f"tip_uv{c}") if top else None
         rec[f"tip_z{c}"] = top["fields"].get(f"tip_z{c}") if top else None
-    for key in ("tip_cam0_xyz", "q_cam0_tip_xyzw", "ypr_cam0_tip"):
+    for key in ("tip_cam0_xyz", "tip_flag", "q_cam0_tip_xyzw", "ypr_cam0_tip"):
         rec[key] = top[key] if top else None
     rec["detections"] = dets
     return rec
@@ -155,14 +148,12 @@ def predict_recording(
     if out.resolve() == source.resolve():
         raise InputError("the predictions file would overwrite its sequence", path=out)
     run = runtime or torch_runtime(parts)
-    parts.postprocess.detections_per_img = top_k
     h, w = parts.config.image_size
     n = 0
     with SequenceReader(source) as reader:
         rig = reader.rig
         scale = w / rig.cam0.width
         rig_in = rig.scaled(w, h)
-        cams_input = [rig_in.cam0, rig_in.cam1]
         meta = {
             "prediction": {
                 "sequence_id": reader.sequence_id,
@@ -202,12 +193,12 @@ def predict_recording(
                     ]
                     imgs.append(np.stack(pair) if parts.stereo else pair[0][None])
                 x = torch.from_numpy(np.stack(imgs)).float().div_(255.0)
-                dets = parts.postprocess(run(x), parts.model.anchors)
+                dets = parts.postprocess(run(x), parts.model.anchors, top_k=top_k)
                 for fr, d in zip(batch, dets, strict=True):
                     writer.write_json(
                         PRED_TOPIC,
                         fr.timestamp_ns,
-                        frame_record(parts, d, fr.index, fr.timestamp_ns, cams_input, scale),
+                        frame_record(parts, d, fr.index, fr.timestamp_ns, rig_in, scale),
                     )
                 n += len(batch)
                 if bar is not None:

@@ -1,8 +1,8 @@
 """From a ``/labels`` message (recordings/README.md) to the training targets of one frame.
 
-All image quantities are rescaled from the recording's pixels to the network input's: a
-640x480 recording is downscaled by 2 (pixel centres: ``u_in = (u + 0.5) * s - 0.5``), a
-320x240 one is used as is.
+All image quantities are rescaled from the recording's pixels to the network input's with
+``inspector.geometry.lift.scale_pixels``: a 640x480 recording is downscaled by 2 (pixel
+centres: ``u_in = (u + 0.5) * s - 0.5``), a 320x240 one is used as is.
 """
 
 from __future__ import annotations
@@ -13,16 +13,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from inspector.geometry.lift import scale_pixels
 from inspector.geometry.transforms import q_xyzw_from_R, ypr_from_R
 
-__all__ = ["FrameTargets", "frame_targets", "scale_uv"]
+from .orientation import ray_ypr
+
+__all__ = ["FrameTargets", "frame_targets"]
 
 FloatArray = NDArray[np.float64]
-
-
-def scale_uv(uv: FloatArray, scale: float) -> FloatArray:
-    """Pixel coordinates from one image size to another (pixel-centre convention)."""
-    return (np.asarray(uv, np.float64) + 0.5) * scale - 0.5
 
 
 @dataclass
@@ -35,8 +33,11 @@ class FrameTargets:
         box_xyxy: (2, 4) box in cam0 / cam1 (NaN without box).
         tip_uv: (2, 2) tip (u, v) in cam0 and cam1.
         tip_z: (2,) tip depth along each camera's z.
+        tip_range: (2,) tip distance from each camera's centre, metres.
         q_xyzw: (2, 4) orientation of the tip in each camera, qw >= 0.
         ypr: (2, 3) yaw, pitch, roll of the tip in each camera (``ypr_from_R``).
+        ypr_ray: (2, 3) yaw, pitch, roll of the tip relative to its viewing ray in each camera
+            (``model.orientation.ray_ypr``).
         keypoints_uvz: (2, K, 3) controller keypoints (u, v, z) per camera.
         T_cam0_tip: (4, 4) pose of the tip in cam0.
     """
@@ -45,8 +46,10 @@ class FrameTargets:
     box_xyxy: FloatArray
     tip_uv: FloatArray
     tip_z: FloatArray
+    tip_range: FloatArray
     q_xyzw: FloatArray
     ypr: FloatArray
+    ypr_ray: FloatArray
     keypoints_uvz: FloatArray
     T_cam0_tip: FloatArray
 
@@ -64,7 +67,7 @@ def frame_targets(
     label: dict[str, Any],
     *,
     scale: float,
-    R_cam1_cam0: FloatArray,
+    T_cam1_cam0: FloatArray,
     num_keypoints: int = 4,
     input_size: tuple[int, int] = (240, 320),
 ) -> FrameTargets:
@@ -73,7 +76,7 @@ def frame_targets(
     Args:
         label: the ``/labels`` JSON object of the frame.
         scale: network input size / recording size (0.5 for 640x480, 1 for 320x240).
-        R_cam1_cam0: (3, 3) rotation of the rig's extrinsics (cam0 -> cam1).
+        T_cam1_cam0: (4, 4) the rig's extrinsics (cam0 points -> cam1).
         num_keypoints: K.
         input_size: (height, width) of the network input; a box that is absent (null) or does
             not overlap the image by at least 1 px makes the frame a negative.
@@ -86,16 +89,19 @@ def frame_targets(
     cams = label["cams"]
     if len(cams) != 2:
         raise ValueError(f"expected 2 cameras in 'cams', got {len(cams)}")
-    R0 = T[:3, :3]
-    Rs = [R0, R_cam1_cam0 @ R0]
-    tip_uv = np.stack([scale_uv(_arr(c.get("tip_uv"), (2,)), scale) for c in cams])
+    T1 = np.asarray(T_cam1_cam0, dtype=np.float64) @ T
+    Rs = [T[:3, :3], T1[:3, :3]]
+    ts = [T[:3, 3], T1[:3, 3]]
+    tip_uv = np.stack([scale_pixels(_arr(c.get("tip_uv"), (2,)), scale) for c in cams])
     tip_z = np.array([_arr(c.get("tip_z"), ()) for c in cams], dtype=np.float64)
+    tip_range = np.array([np.linalg.norm(t) for t in ts], dtype=np.float64)
     q = np.stack([q_xyzw_from_R(R) for R in Rs])
     ypr = np.stack([np.array(ypr_from_R(R), dtype=np.float64) for R in Rs])
+    ypr_ray = np.stack([ray_ypr(R, t) for R, t in zip(Rs, ts, strict=True)])
     kps = []
     for c in cams:
         kp = _arr(c.get("keypoints_uvz"), (num_keypoints, 3)).copy()
-        kp[:, :2] = scale_uv(kp[:, :2], scale)
+        kp[:, :2] = scale_pixels(kp[:, :2], scale)
         kps.append(kp)
     h, w = input_size
     boxes = np.full((2, 4), np.nan)
@@ -105,10 +111,10 @@ def frame_targets(
         # A box flagged box_outside_circle still holds the visible part of the hand: a positive.
         if not np.all(np.isfinite(box)):
             continue
-        box = scale_uv(box.reshape(2, 2), scale).reshape(4)
+        box = scale_pixels(box.reshape(2, 2), scale).reshape(4)
         box = np.array(
             [max(box[0], -0.5), max(box[1], -0.5), min(box[2], w - 0.5), min(box[3], h - 0.5)]
         )
         if box[2] - box[0] >= 1.0 and box[3] - box[1] >= 1.0:
             boxes[i], has_box[i] = box, True
-    return FrameTargets(has_box, boxes, tip_uv, tip_z, q, ypr, np.stack(kps), T)
+    return FrameTargets(has_box, boxes, tip_uv, tip_z, tip_range, q, ypr, ypr_ray, np.stack(kps), T)

@@ -7,6 +7,7 @@ import torch
 from numpy.typing import NDArray
 
 from inspector.errors import ModelError
+from inspector.geometry.rig import StereoRig
 
 from .evaluate import input_rigs
 from .frames import FrameSet
@@ -61,7 +62,10 @@ def triangulate_detections(
 
 
 class TriangulationBaseline:
-    """Callable on one stereo pair: two mono passes, post-processing, triangulation.
+    """Callable on one stereo pair: the mono model on both images, triangulation of the tips.
+
+    Both images go through the network in one call (a batch of two), then post-processing keeps
+    each image's top detection and the two tips are triangulated through the rig.
 
     Args:
         parts: a mono variant (SSD-AF-2D).
@@ -69,7 +73,9 @@ class TriangulationBaseline:
         runtime: torch (default) or an ``OnnxRuntime``.
     """
 
-    def __init__(self, parts: SSDAFParts, rig, *, runtime: Runtime | None = None) -> None:  # noqa: ANN001
+    def __init__(
+        self, parts: SSDAFParts, rig: StereoRig, *, runtime: Runtime | None = None
+    ) -> None:
         _check(parts)
         self.parts = parts
         self.rig = rig
@@ -78,10 +84,8 @@ class TriangulationBaseline:
     def __call__(self, pair: torch.Tensor) -> NDArray[np.float64]:
         """(1, 2, H, W) float32 pair to the (3,) tip in cam0, metres (NaN if none)."""
         x = pair.reshape(2, 1, *pair.shape[-2:])
-        uvs = []
-        for k in range(2):  # two passes of batch 1, as the baseline runs on a device
-            det = self.parts.postprocess(self.run(x[k : k + 1]), self.parts.model.anchors)[0]
-            uvs.append(_tip_uv(det))
+        dets = self.parts.postprocess(self.run(x), self.parts.model.anchors, top_k=1)
+        uvs = [_tip_uv(d) for d in dets]
         if not (np.all(np.isfinite(uvs[0])) and np.all(np.isfinite(uvs[1]))):
             return np.full(3, np.nan)
         return self.rig.triangulate(uvs[0][None], uvs[1][None]).points[0]

@@ -1,7 +1,12 @@
-"""The registry of SSD-AF variants (§5.4-5.5): one configuration and one builder each.
+"""The registry of SSD-AF variants (§5.4-5.5): each defined once, by its field components.
+
+A variant is a ``VariantSpec``: its name, the paper's title, whether it sees the stereo pair,
+and the list of field components (``model.fields.FieldComponent``) that own its fields'
+encoding, decoding, loss, lifting and figures. Everything else (which cameras have a tip,
+whether there is a 3D tip or an orientation) is read from the components.
 
 ``build(config)`` returns the network with its separate callables (coders, loss,
-post-processing); ``VARIANTS`` maps a variant name to its builder, e.g.
+post-processing); ``VARIANTS`` maps a variant name to its spec, which builds it when called:
 ``VARIANTS["stereo3d"](ModelConfig("stereo3d"))``.
 """
 
@@ -23,6 +28,8 @@ from .coders import (
     KeypointCoder,
     OrientationBinCoder,
     QuatCoder,
+    RayAxisBinCoder,
+    StereoTipCoder,
     UVZCoder,
 )
 from .loss import SSDAFLoss
@@ -33,10 +40,11 @@ from .ssd import SSDAF, build_backbone
 __all__ = [
     "ModelConfig",
     "SSDAFParts",
-    "TITLES",
     "VARIANTS",
+    "VariantSpec",
     "build",
     "variant_names",
+    "variant_title",
 ]
 
 
@@ -90,12 +98,10 @@ class SSDAFParts:
         title: the paper's name ("SSD-AF-Stereo3D").
         stereo: True when the input stacks both images as 2 channels.
         model: the network (``forward`` -> ``SSDAFOutput``).
-        box_coder, field_coder: encode / decode box and fields.
+        box_coder, field_coder: encode / decode box and fields (``field_coder.components``
+            own each group of fields).
         loss: ``loss(outputs, targets, anchors)`` -> ``LossOutput``.
-        postprocess: ``postprocess(outputs, anchors)`` -> list of ``Detections``.
-        orientation: "none", "quat", "euler", "bins", "axis_bins" or "keypoints".
-        has_z: the variant regresses depth (3D tip).
-        cams: cameras whose tip the variant predicts ((0,) or (0, 1)).
+        postprocess: ``postprocess(outputs, anchors, top_k=...)`` -> list of ``Detections``.
     """
 
     config: ModelConfig
@@ -106,27 +112,56 @@ class SSDAFParts:
     field_coder: FieldCoder
     loss: SSDAFLoss
     postprocess: PostProcessor
-    orientation: str
-    has_z: bool
-    cams: tuple[int, ...]
 
     @property
     def anchors(self):  # noqa: ANN201 - a Tensor
         return self.model.anchors
 
+    @property
+    def components(self) -> list[FieldComponent]:
+        return self.field_coder.components
 
-def _assemble(
-    config: ModelConfig,
-    *,
-    title: str,
-    stereo: bool,
-    components: list[FieldComponent],
-    orientation: str,
-    has_z: bool,
-    cams: tuple[int, ...],
-) -> SSDAFParts:
-    in_ch = 2 if stereo else 1
-    field_coder = FieldCoder(components)
+    @property
+    def has_z(self) -> bool:
+        """The variant gives a 3D tip (a component predicts the position)."""
+        return any(c.predicts_position for c in self.components)
+
+    @property
+    def has_orientation(self) -> bool:
+        """The variant gives the tip's orientation in cam0."""
+        return any(c.predicts_orientation for c in self.components)
+
+    @property
+    def cams(self) -> tuple[int, ...]:
+        """Cameras whose tip pixel the variant predicts, sorted."""
+        return tuple(sorted({c for comp in self.components for c in comp.tip_cams}))
+
+
+@dataclass(frozen=True)
+class VariantSpec:
+    """One variant, defined in one place.
+
+    Attributes:
+        name: registry name ("stereo3d").
+        title: the paper's name ("SSD-AF-Stereo3D").
+        stereo: the input stacks cam0 and cam1 as two channels.
+        components: builds the field components from the configuration.
+        doc: one line on what it is.
+    """
+
+    name: str
+    title: str
+    stereo: bool
+    components: Callable[[ModelConfig], list[FieldComponent]]
+    doc: str = ""
+
+    def __call__(self, config: ModelConfig) -> SSDAFParts:
+        return _assemble(config, self)
+
+
+def _assemble(config: ModelConfig, spec: VariantSpec) -> SSDAFParts:
+    in_ch = 2 if spec.stereo else 1
+    field_coder = FieldCoder(spec.components(config))
     box_coder = BoxCoder()
     model = SSDAF(
         build_backbone(in_ch, config.depth_multiplier),
@@ -137,16 +172,13 @@ def _assemble(
     )
     return SSDAFParts(
         config=config,
-        title=title,
-        stereo=stereo,
+        title=spec.title,
+        stereo=spec.stereo,
         model=model,
         box_coder=box_coder,
         field_coder=field_coder,
         loss=SSDAFLoss(box_coder, field_coder, SSDMatcher(0.5)),
         postprocess=PostProcessor(box_coder, field_coder, image_size=config.image_size),
-        orientation=orientation,
-        has_z=has_z,
-        cams=cams,
     )
 
 
@@ -161,130 +193,36 @@ def _uvz(config: ModelConfig, cam: int, *, with_z: bool = True) -> UVZCoder:
     )
 
 
-def ssdaf_2d(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-2D: one image, fields (t_u, t_v)."""
-    return _assemble(
-        config,
-        title="SSD-AF-2D",
-        stereo=False,
-        components=[_uvz(config, 0, with_z=False)],
-        orientation="none",
-        has_z=False,
-        cams=(0,),
-    )
+def _stereo_tip(config: ModelConfig) -> StereoTipCoder:
+    return StereoTipCoder("stereo_tip", 8, "smooth_l1", image_height=float(config.image_size[0]))
 
 
-def ssdaf_3d(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-3D: one image, fields (t_u, t_v, t_z)."""
-    return _assemble(
-        config,
-        title="SSD-AF-3D",
-        stereo=False,
-        components=[_uvz(config, 0)],
-        orientation="none",
-        has_z=True,
-        cams=(0,),
-    )
-
-
-def ssdaf_stereo3d(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-Stereo3D: stacked pair, (t_u, t_v, t_z) for each image (6 fields)."""
-    return _assemble(
-        config,
-        title="SSD-AF-Stereo3D",
-        stereo=True,
-        components=[_uvz(config, 0), _uvz(config, 1)],
-        orientation="none",
-        has_z=True,
-        cams=(0, 1),
-    )
-
-
-def ssdaf_stereo6d_quat(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-Stereo6D-Quat: (t_u, t_v, t_z, qx, qy, qz, qw) per image (14 fields)."""
+def _quat_per_cam(config: ModelConfig) -> list[FieldComponent]:
     comps: list[FieldComponent] = []
     for cam in (0, 1):
         comps += [_uvz(config, cam), QuatCoder(f"q{cam}", 4, "smooth_l1", cam=cam)]
-    return _assemble(
-        config,
-        title="SSD-AF-Stereo6D-Quat",
-        stereo=True,
-        components=comps,
-        orientation="quat",
-        has_z=True,
-        cams=(0, 1),
-    )
+    return comps
 
 
-def ssdaf_stereo6d_euler(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-Stereo6D-Euler: (t_u, t_v, t_z, yaw, pitch, roll) per image (12 fields)."""
+def _euler_per_cam(config: ModelConfig) -> list[FieldComponent]:
     comps: list[FieldComponent] = []
     for cam in (0, 1):
         comps += [_uvz(config, cam), EulerCoder(f"ypr{cam}", 3, "smooth_l1", cam=cam)]
-    return _assemble(
-        config,
-        title="SSD-AF-Stereo6D-Euler",
-        stereo=True,
-        components=comps,
-        orientation="euler",
-        has_z=True,
-        cams=(0, 1),
-    )
+    return comps
 
 
-def _binned(config: ModelConfig, b: int, *, with_uvz: bool) -> SSDAFParts:
-    comps: list[FieldComponent] = [_uvz(config, 0)] if with_uvz else []
-    comps.append(OrientationBinCoder("bins", b**3, "bce", bins_per_axis=b))
-    title = f"SSD-AF-{'3D-' if with_uvz else ''}Binned-{b**3}"
-    return _assemble(
-        config,
-        title=title,
-        stereo=False,
-        components=comps,
-        orientation="bins",
-        has_z=with_uvz,
-        cams=(0,) if with_uvz else (),
-    )
+def _bins(b: int, *, with_uvz: bool) -> Callable[[ModelConfig], list[FieldComponent]]:
+    def components(config: ModelConfig) -> list[FieldComponent]:
+        comps: list[FieldComponent] = [_uvz(config, 0)] if with_uvz else []
+        comps.append(OrientationBinCoder("bins", b**3, "bce", bins_per_axis=b))
+        return comps
+
+    return components
 
 
-def ssdaf_binned27(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-Binned (27 bins, 3 per Euler axis), one image."""
-    return _binned(config, 3, with_uvz=False)
-
-
-def ssdaf_binned512(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-Binned (512 bins, 8 per Euler axis), one image."""
-    return _binned(config, 8, with_uvz=False)
-
-
-def ssdaf_3d_binned27(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-3D-Binned: 27 bins plus (t_u, t_v, t_z)."""
-    return _binned(config, 3, with_uvz=True)
-
-
-def ssdaf_3d_binned512(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-3D-Binned: 512 bins plus (t_u, t_v, t_z)."""
-    return _binned(config, 8, with_uvz=True)
-
-
-def ssdaf_3d_axisbinned(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-3D-AxisBinned: (t_u, t_v, t_z) plus 20 bins for each of yaw, pitch, roll."""
-    comps = [_uvz(config, 0), AxisBinCoder("axis_bins", 60, "bce", bins=20)]
-    return _assemble(
-        config,
-        title="SSD-AF-3D-AxisBinned",
-        stereo=False,
-        components=comps,
-        orientation="axis_bins",
-        has_z=True,
-        cams=(0,),
-    )
-
-
-def ssdaf_multipoint(config: ModelConfig) -> SSDAFParts:
-    """SSD-AF-MultiplePoint: (t_u, t_v, t_z) of 4 keypoints per image (24 fields), stereo."""
+def _keypoints(config: ModelConfig) -> list[FieldComponent]:
     n = config.num_keypoints
-    comps: list[FieldComponent] = [
+    return [
         KeypointCoder(
             f"keypoints{cam}",
             3 * n,
@@ -295,48 +233,75 @@ def ssdaf_multipoint(config: ModelConfig) -> SSDAFParts:
         )
         for cam in (0, 1)
     ]
-    return _assemble(
-        config,
-        title="SSD-AF-MultiplePoint",
-        stereo=True,
-        components=comps,
-        orientation="keypoints",
-        has_z=True,
-        cams=(0, 1),
-    )
 
 
-VARIANTS: dict[str, Callable[[ModelConfig], SSDAFParts]] = {
-    "2d": ssdaf_2d,
-    "3d": ssdaf_3d,
-    "stereo3d": ssdaf_stereo3d,
-    "stereo6d-quat": ssdaf_stereo6d_quat,
-    "stereo6d-euler": ssdaf_stereo6d_euler,
-    "binned27": ssdaf_binned27,
-    "binned512": ssdaf_binned512,
-    "3d-binned27": ssdaf_3d_binned27,
-    "3d-binned512": ssdaf_3d_binned512,
-    "3d-axisbinned": ssdaf_3d_axisbinned,
-    "multipoint": ssdaf_multipoint,
-}
+def _axis_bins() -> AxisBinCoder:
+    return AxisBinCoder("axis_bins", 60, "bce", bins=20)
 
-TITLES: dict[str, str] = {
-    "2d": "SSD-AF-2D",
-    "3d": "SSD-AF-3D",
-    "stereo3d": "SSD-AF-Stereo3D",
-    "stereo6d-quat": "SSD-AF-Stereo6D-Quat",
-    "stereo6d-euler": "SSD-AF-Stereo6D-Euler",
-    "binned27": "SSD-AF-Binned-27",
-    "binned512": "SSD-AF-Binned-512",
-    "3d-binned27": "SSD-AF-3D-Binned-27",
-    "3d-binned512": "SSD-AF-3D-Binned-512",
-    "3d-axisbinned": "SSD-AF-3D-AxisBinned",
-    "multipoint": "SSD-AF-MultiplePoint",
-}
+
+def _ray_bins() -> RayAxisBinCoder:
+    return RayAxisBinCoder("ray_axis_bins", 60, "bce", bins=20)
+
+
+_SPECS = [
+    VariantSpec("2d", "SSD-AF-2D", False, lambda c: [_uvz(c, 0, with_z=False)],
+                "one image, tip (t_u, t_v)"),
+    VariantSpec("3d", "SSD-AF-3D", False, lambda c: [_uvz(c, 0)],
+                "one image, tip (t_u, t_v, t_z)"),
+    VariantSpec("stereo3d", "SSD-AF-Stereo3D", True, lambda c: [_uvz(c, 0), _uvz(c, 1)],
+                "stacked pair, (t_u, t_v, t_z) for each image (6 fields)"),
+    VariantSpec("stereo6d-quat", "SSD-AF-Stereo6D-Quat", True, _quat_per_cam,
+                "stacked pair, (t_u, t_v, t_z, qx, qy, qz, qw) per image (14 fields)"),
+    VariantSpec("stereo6d-euler", "SSD-AF-Stereo6D-Euler", True, _euler_per_cam,
+                "stacked pair, (t_u, t_v, t_z, yaw, pitch, roll) per image (12 fields)"),
+    VariantSpec("binned27", "SSD-AF-Binned-27", False, _bins(3, with_uvz=False),
+                "one image, 27 orientation cells (3 per Euler axis)"),
+    VariantSpec("binned512", "SSD-AF-Binned-512", False, _bins(8, with_uvz=False),
+                "one image, 512 orientation cells (8 per Euler axis)"),
+    VariantSpec("3d-binned27", "SSD-AF-3D-Binned-27", False, _bins(3, with_uvz=True),
+                "one image, 27 cells plus (t_u, t_v, t_z)"),
+    VariantSpec("3d-binned512", "SSD-AF-3D-Binned-512", False, _bins(8, with_uvz=True),
+                "one image, 512 cells plus (t_u, t_v, t_z)"),
+    VariantSpec("3d-axisbinned", "SSD-AF-3D-AxisBinned", False,
+                lambda c: [_uvz(c, 0), _axis_bins()],
+                "one image, (t_u, t_v, t_z) plus 20 bins for each of yaw, pitch, roll"),
+    VariantSpec("3d-raybinned", "SSD-AF-3D-RayBinned", False,
+                lambda c: [_uvz(c, 0), _ray_bins()],
+                "one image, (t_u, t_v, t_z) plus 20 bins per axis of the orientation relative "
+                "to the tip's ray (the paper's future work)"),
+    VariantSpec("multipoint", "SSD-AF-MultiplePoint", True, _keypoints,
+                "stacked pair, (t_u, t_v, t_z) of 4 keypoints per image (24 fields)"),
+    VariantSpec("stereo-tri", "SSD-AF-StereoTri", True, lambda c: [_stereo_tip(c)],
+                "stacked pair, cam0 tip, its shift to cam1 and its range with uncertainties; "
+                "depth triangulated through the rig and fused with the range"),
+    VariantSpec("stereo-tri-raybinned", "SSD-AF-StereoTri-RayBinned", True,
+                lambda c: [_stereo_tip(c), _ray_bins()],
+                "stereo-tri plus 20 bins per axis of the ray-relative orientation"),
+]  # fmt: skip
+
+VARIANTS: dict[str, VariantSpec] = {s.name: s for s in _SPECS}
 
 
 def variant_names() -> list[str]:
     return list(VARIANTS)
+
+
+def variant_title(name: str) -> str:
+    """The paper's title of a registered variant (without building it).
+
+    Raises:
+        ModelError: not in the registry.
+    """
+    return _spec(name).title
+
+
+def _spec(name: str) -> VariantSpec:
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise ModelError(
+            f"unknown variant {name!r}; expected one of {', '.join(VARIANTS)}", field="variant"
+        ) from None
 
 
 def build(config: ModelConfig | str, **overrides: Any) -> SSDAFParts:
@@ -349,11 +314,4 @@ def build(config: ModelConfig | str, **overrides: Any) -> SSDAFParts:
         config = ModelConfig(config)
     if overrides:
         config = replace(config, **overrides)
-    try:
-        builder = VARIANTS[config.variant]
-    except KeyError:
-        raise ModelError(
-            f"unknown variant {config.variant!r}; expected one of {', '.join(VARIANTS)}",
-            field="variant",
-        ) from None
-    return builder(config)
+    return _spec(config.variant)(config)

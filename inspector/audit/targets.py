@@ -56,22 +56,18 @@ def uvz_field_names(components: Sequence[object]) -> list[str | None]:
     """Names of each field of a variant, from its field coder's components.
 
     Args:
-        components: the variant's ``FieldComponent`` objects in output order (duck-typed: a
-            component with ``cam`` and ``with_z`` is a tip (t_u, t_v[, t_z]) coder; any other
-            contributes ``size`` unnamed fields, which cannot be audit targets).
+        components: the variant's ``FieldComponent`` objects in output order; each names its
+            fields (``field_names()``: ``t_u<cam>``, ``t_v<cam>``, ``t_z<cam>``, ... or None
+            for fields that cannot be audit targets).
 
     Returns:
-        one entry per field: ``t_u<cam>`` / ``t_v<cam>`` / ``t_z<cam>`` or None.
+        one entry per field.
     """
     names: list[str | None] = []
     for comp in components:
         size = int(getattr(comp, "size", 0))
-        if hasattr(comp, "with_z") and hasattr(comp, "cam"):
-            cam = int(comp.cam)  # type: ignore[attr-defined]
-            own = [f"t_u{cam}", f"t_v{cam}"] + ([f"t_z{cam}"] if comp.with_z else [])  # type: ignore[attr-defined]
-            names += own + [None] * (size - len(own))
-        else:
-            names += [None] * size
+        own = list(comp.field_names()) if hasattr(comp, "field_names") else []  # type: ignore[attr-defined]
+        names += own + [None] * (size - len(own))
     return names
 
 

@@ -2,8 +2,9 @@
 
 Preprocessing matches ``model.data``: each 640x480 image is downscaled to the network input with
 ``cv2.INTER_AREA`` and scaled to [0, 1]; stereo variants see both images as two channels, mono
-variants cam0's. The top detection is lifted to 3D with the rig's cam0 scaled to the input size
-(``model.inference.lift_detection``), giving ``tip_cam0_xyz`` in metres.
+variants cam0's. The top detection is lifted to 3D with the rig scaled to the input size
+(``model.inference.lift_detection``), giving ``tip_cam0_xyz`` in metres; a tip that fails the
+lifting rule (``inspector.geometry.lift``) is reported as none (NaN), never as a far-off tip.
 
 Besides the tip, each frame's :class:`~inspector.review.scoring.PredictionBatch` row holds what
 the review page draws: the top detection's score, its box in the recording's pixels and the
@@ -16,6 +17,7 @@ predicts a cam1 tip, else the predicted 3D tip projected into both cameras), the
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -23,10 +25,14 @@ import torch
 from numpy.typing import NDArray
 
 from inspector.errors import ModelError
+from inspector.geometry.lift import scale_pixels
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import q_wxyz_from_R, se3_inverse
+from inspector.geometry.transforms import q_wxyz_from_R
 
 from .scoring import PredictionBatch
+
+if TYPE_CHECKING:
+    from model.fields import Lifted
 
 
 class CheckpointPredictor:
@@ -56,7 +62,7 @@ class CheckpointPredictor:
         self.model = self.parts.model.eval()
         if threads:
             torch.set_num_threads(int(threads))
-        self._cams_input: list | None = None
+        self._rig_input: StereoRig | None = None
         self._rig: StereoRig | None = None
 
     @property
@@ -65,8 +71,7 @@ class CheckpointPredictor:
 
     def bind(self, rig: StereoRig) -> CheckpointPredictor:
         h, w = self.input_size
-        scaled = rig.scaled(w, h)
-        self._cams_input = [scaled.cam0, scaled.cam1]
+        self._rig_input = rig.scaled(w, h)
         self._rig = rig
         return self
 
@@ -74,17 +79,17 @@ class CheckpointPredictor:
         """(..., 2) pixels of the network input -> the recording's (pixel-centre convention)."""
         h, w = self.input_size
         s = np.array([w / self._rig.cam0.width, h / self._rig.cam0.height])
-        return (np.asarray(uv, np.float64) + 0.5) / s - 0.5
+        return scale_pixels(uv, 1.0 / s)
 
-    def _cam1_shift(self, lifted: dict) -> NDArray[np.float64] | None:
+    def _cam1_shift(self, lifted: Lifted) -> NDArray[np.float64] | None:
         """(2,) predicted move of the tip from cam0's image to cam1's, recording pixels."""
-        uv = lifted["tip_uv"]
+        uv = lifted.tip_uv
         if 0 in uv and 1 in uv:
             return self._to_rec(uv[1]) - self._to_rec(uv[0])
-        xyz = lifted["tip_cam0_xyz"]
-        if xyz is None or not np.isfinite(xyz).all():
+        xyz = lifted.tip_cam0_xyz
+        if xyz is None or not lifted.tip_valid:
             return None
-        T10 = se3_inverse(self._rig.T_cam0_cam1)
+        T10 = self._rig.T_cam1_cam0
         p1 = T10[:3, :3] @ np.asarray(xyz, np.float64) + T10[:3, 3]
         uv0, ok0 = self._rig.cam0.project(np.asarray(xyz, np.float64)[None])
         uv1, ok1 = self._rig.cam1.project(p1[None])
@@ -106,28 +111,28 @@ class CheckpointPredictor:
         """Network input -> the top detection of each image (tip, score, boxes, orientation)."""
         from model.inference import lift_detection
 
-        if self._cams_input is None or self._rig is None:
+        if self._rig_input is None or self._rig is None:
             raise ModelError("bind(rig) the predictor to a recording's rig first", path=self.path)
         with torch.inference_mode():
             out = self.model(x)
-        self.parts.postprocess.detections_per_img = 1
-        dets = self.parts.postprocess(out, self.parts.model.anchors)
+        dets = self.parts.postprocess(out, self.parts.model.anchors, top_k=1)
         res = PredictionBatch.tips_only(np.full((len(dets), 3), np.nan))
         for b, det in enumerate(dets):
             if not len(det):
                 continue
-            lifted = lift_detection(self.parts, det, 0, self._cams_input)
-            xyz = lifted["tip_cam0_xyz"]
-            if xyz is not None:
-                res.tip_cam0_m[b] = xyz
+            lifted = lift_detection(self.parts, det, 0, self._rig_input)
+            # A tip that fails the lifting rule (grazing incidence, too far...) is no
+            # prediction: it must not queue a good label.
+            if lifted.tip_valid:
+                res.tip_cam0_m[b] = lifted.tip_cam0_xyz
             res.score[b] = float(det.scores[0])
             box0 = self._to_rec(det.boxes[0].detach().cpu().numpy().reshape(2, 2))
             res.box_xyxy[b, 0] = box0.reshape(4)
             shift = self._cam1_shift(lifted)
             if shift is not None:
                 res.box_xyxy[b, 1] = (box0 + shift).reshape(4)
-            if lifted["R_cam0_tip"] is not None:
-                res.q_cam0_tip_wxyz[b] = q_wxyz_from_R(lifted["R_cam0_tip"])
+            if lifted.R_cam0_tip is not None:
+                res.q_cam0_tip_wxyz[b] = q_wxyz_from_R(lifted.R_cam0_tip)
         return res
 
     def __call__(self, images: NDArray[np.uint8]) -> PredictionBatch:

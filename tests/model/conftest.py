@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from inspector.geometry.lift import scale_pixels
 from inspector.geometry.rig import default_rig
 from inspector.geometry.transforms import q_xyzw_from_R, se3, ypr_from_R
 from model.anchors import AnchorConfig
@@ -70,8 +71,10 @@ def tiny_frames(n: int = 24, *, seed: int = 0, negatives: int = 2, users: int = 
         box_xyxy=box,
         tip_uv=tip_uv,
         tip_z=tip_z,
+        tip_range=tip_z * 1.05,
         q_xyzw=q,
         ypr=ypr,
+        ypr_ray=ypr * 0.5,
         keypoints_uvz=kp,
         T_cam0_tip=T,
         seq_index=np.arange(n) % users,
@@ -101,7 +104,7 @@ def write_labelled(
     rig = default_rig().scaled(w * scale, h * scale)
 
     def up(uv):
-        return ((np.asarray(uv, np.float64) + 0.5) * scale - 0.5).tolist()
+        return scale_pixels(uv, scale).tolist()
 
     with SequenceWriter(
         path, kind=kind, rig=rig, metadata={"session": {"user": user, "pattern": "test"}}
@@ -121,7 +124,7 @@ def write_labelled(
             for c in (0, 1):
                 box = frames.box_xyxy[i, c]
                 kp = frames.keypoints_uvz[i, c].copy()
-                kp[:, :2] = (kp[:, :2] + 0.5) * scale - 0.5
+                kp[:, :2] = scale_pixels(kp[:, :2], scale)
                 cams.append(
                     {
                         "tip_uv": up(frames.tip_uv[i, c]),

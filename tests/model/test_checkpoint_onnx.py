@@ -7,7 +7,7 @@ import torch
 from inspector.errors import ModelError
 from model.checkpoint import load_parts, save_checkpoint
 from model.onnx_export import OnnxRuntime, export_onnx
-from model.variants import build
+from model.variants import VARIANTS, build
 
 from .conftest import tiny_config
 
@@ -57,3 +57,41 @@ def test_onnx_runtime_matches_torch(tmp_path, variant):
     da = parts.postprocess(ref, parts.model.anchors)
     db = parts.postprocess(got, parts.model.anchors)
     assert da[0].anchor_idxs.tolist() == db[0].anchor_idxs.tolist()
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_every_variant_trains_a_few_steps_and_round_trips_through_onnx(tmp_path, variant, frames):
+    """Train 3 steps, save, reload, export: onnxruntime gives the torch outputs, the same
+    detections and the same lifted tips and orientations."""
+    from inspector.geometry.rig import StereoRig
+    from model.inference import lift_detection
+    from model.train import TrainConfig, train
+
+    parts = build(tiny_config(variant))
+    cfg = TrainConfig(steps=3, batch_size=4, checkpoint_every=3, log_every=1, augment=False)
+    res = train(parts, frames, tmp_path / "run", config=cfg, progress=False)
+    assert res.step == 3 and all(np.isfinite(h["loss"]) for h in res.history if "loss" in h)
+    back, _ = load_parts(tmp_path / "run" / "last.pt", expected_variant=variant)
+    path = export_onnx(back, tmp_path / "m.onnx")
+    rt = OnnxRuntime(path)
+    x, _ = frames.batch([0, 1], stereo=back.stereo)
+    with torch.no_grad():
+        ref = back.model(x)
+    got = rt(x)
+    for a, b in zip(ref, got, strict=True):
+        np.testing.assert_allclose(b.numpy(), a.numpy(), rtol=1e-4, atol=1e-4)
+    rig = StereoRig.from_dict(frames.sequences[0].rig)
+    da = back.postprocess(ref, back.model.anchors, top_k=2)[0]
+    db = back.postprocess(got, back.model.anchors, top_k=2)[0]
+    assert da.anchor_idxs.tolist() == db.anchor_idxs.tolist()
+    la, lb = lift_detection(back, da, 0, rig), lift_detection(back, db, 0, rig)
+    assert la.tip_flag == lb.tip_flag and la.tip_uv.keys() == lb.tip_uv.keys()
+    for c in la.tip_uv:
+        np.testing.assert_allclose(la.tip_uv[c], lb.tip_uv[c], atol=1e-3)
+    if la.tip_cam0_xyz is not None and la.tip_valid:
+        np.testing.assert_allclose(la.tip_cam0_xyz, lb.tip_cam0_xyz, atol=1e-3)
+    assert (la.R_cam0_tip is None) == (lb.R_cam0_tip is None)
+    if not back.has_orientation:
+        assert la.R_cam0_tip is None
+    elif la.R_cam0_tip is not None:
+        np.testing.assert_allclose(la.R_cam0_tip, lb.R_cam0_tip, atol=1e-3)

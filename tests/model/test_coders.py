@@ -112,7 +112,7 @@ def test_bin_coders_decode_to_the_cell_holding_the_angle(yaw, pitch, roll, b):
     assert torch.all((dec["ypr0"][0] - ypr[0, 0].float()).abs() <= widths / 2 + 1e-5)
     axis = AxisBinCoder("a", 60, "bce", bins=20)
     dec = axis.decode(axis.encode({"ypr": ypr}, anchors).float() * 20 - 10, anchors)
-    got = torch.stack([dec["yaw0"], dec["pitch0"], dec["roll0"]], -1)[0]
+    got = dec["ypr_axis0"][0]
     assert torch.all((got - ypr[0, 0].float()).abs() <= widths * b / 40 + 1e-5)
 
 

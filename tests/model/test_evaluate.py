@@ -96,10 +96,14 @@ def test_run_evaluation_of_the_triangulation_baseline(tmp_path):
     assert set(res["detection"]) == {"0.05", "0.25", "0.5"}
 
 
-def test_frames_where_nothing_triangulates_give_nan_not_an_error():
+def test_frames_where_nothing_triangulates_are_counted_as_misses_not_dropped():
     frames = _consistent_frames()
     d0 = _detections(frames, cam=0, score=0.9)
     res = evaluate_detections(
         build(tiny_config("2d")), frames, d0, xyz_override=np.full((len(frames), 3), np.nan)
     )
-    assert res["fields"]["xyz_m"]["n"] == 0 and np.isnan(res["fields"]["xyz_m"]["l2_mean"])
+    assert res["fields"]["xyz_m"]["n"] == 0 and np.isnan(res["fields"]["xyz_m"]["mae"])
+    e = res["fields"]["error_3d_m"]
+    assert e["n"] == 6 and e["valid"] == 0 and e["flagged"] == {"non_finite": 6}
+    assert np.isnan(e["mean"]) and e["median"] == np.inf and e["p95"] == np.inf
+    assert e["over_30mm"] == 6 and e["over_30mm_share"] == 1.0

@@ -19,7 +19,10 @@ EXPECTED_FIELDS = {
     "3d-binned27": 30,
     "3d-binned512": 515,
     "3d-axisbinned": 63,
+    "3d-raybinned": 63,
     "multipoint": 24,
+    "stereo-tri": 8,
+    "stereo-tri-raybinned": 68,
 }
 
 
