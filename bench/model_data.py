@@ -8,7 +8,7 @@ One plan, written down once, split by user as the paper splits (§3.4):
 - **validation** users 7 and 14 (chosen once, before any training, and written in the cards):
   the 13 patterns each (26 captures, 90 frames each). Every choice (steps, fine-tunes,
   thresholds, fusion settings) is made on them.
-- **train**: the 16 other users, 8 captures each (patterns, controllers and lightings in
+- **train**: the 16 other users, 6 captures each (patterns, controllers and lightings in
   turn), 150 frames each.
 
 Each capture is ``inspector synth --size 320x240 --image-format raw`` with its own seed
@@ -48,7 +48,7 @@ LIGHTINGS = ("normal", "dim", "bright", "side_light", "low_contrast")
 TEST_USERS = (15, 16)
 VAL_USERS = (7, 14)
 TRAIN_USERS = tuple(u for u in range(1, 21) if u not in TEST_USERS + VAL_USERS)
-TRAIN_CAPTURES_PER_USER = 8
+TRAIN_CAPTURES_PER_USER = 6
 
 
 @dataclass(frozen=True)
