@@ -25,7 +25,8 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             "--threshold-mm",
             type=float,
             default=30.0,
-            help="queue frames whose 3D tip error exceeds this (paper: 30 mm)",
+            help="queue frames whose 3D error (distance from the predicted to the labelled "
+            "tip) exceeds this (paper: 30 mm)",
         )
         parser.add_argument(
             "--stereo-threshold-mm",

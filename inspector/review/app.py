@@ -468,7 +468,7 @@ class ReviewApp:
             f"**Item {item.id}** · sequence `{item.sequence_id}` · frames "
             f"{item.frame_start}–{item.frame_end} ({item.num_frames})\n\n"
             f"**Reason:** {', '.join(item.rules)} (primary: {item.primary_rule}) · "
-            f"**error:** {err} · priority {item.priority:.2f}{need}"
+            f"**3D error (distance):** {err} · priority {item.priority:.2f}{need}"
             + (" · **disputed**" if item.disputed else "")
         )
         self._say(tab, prefix or f"Reviewing as **{tab.reviewer}**.")

@@ -183,7 +183,8 @@ def legend_markdown(
     lines = [
         f"**ground truth** `{_hex(GT)}` green: cube, box, tip (dot)",
         f"**prediction** ({model}) `{_hex(PRED)}` orange: cube, box, tip (cross)",
-        f"**error** `{_hex(ERR)}` red: GT tip to predicted tip",
+        f"**3D error** `{_hex(ERR)}` red: GT tip to predicted tip (their distance is the "
+        "item's 3D error)",
     ]
     notes = []
     if orientation_source == "ground truth":

@@ -3,12 +3,14 @@
 Each rule returns a per-frame *severity* (float64, NaN where the rule cannot be evaluated): the
 measured value divided by the rule's threshold, so severity > 1 means "fired". :func:`group` turns
 the frames where any rule fired into items (stretches of consecutive frames on which the same label
-rules fired) with the names of the rules that fired, the largest 3D tip error and a priority.
+rules fired) with the names of the rules that fired, the largest 3D error and a priority.
 
 Rules:
 
-- ``tip_error`` (the paper's rule 3, §3.2): ``|tip_gt - tip_pred|`` in cam0 over
-  ``threshold_mm`` (default 30 mm).
+- ``tip_error`` (the paper's rule 3, §3.2): the **3D error** ``|tip_gt - tip_pred|`` (the
+  distance between the labelled and the predicted tip in cam0; "3D error (mean / median / p95
+  distance)" in the model's tables) over ``threshold_mm`` (default 30 mm). A prediction whose
+  tip fails the lifting rule (``inspector.geometry.lift``) is no prediction here (NaN).
 - ``label_jump``: the labelled tip moves in a way no hand can. Tested in the Vicon (world)
   frame, so head motion does not count: speed over :data:`HUMAN_LIMITS` ``speed_m_s`` (5 m/s),
   acceleration over ``accel_m_s2`` (40 m/s², about 4 g) or angular speed over

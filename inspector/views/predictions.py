@@ -61,7 +61,8 @@ def _detection(det: Mapping[str, Any], i: int) -> Detection:
         q = fields.get("q_xyzw", det.get("q_xyzw"))
     if q is None:
         q = _per_cam(det, fields, "q_xyzw").get(0)
-    xyz = det.get("tip_cam0_xyz")
+    # A tip that failed the model's lifting rule is not to be trusted: no 3D tip (a miss).
+    xyz = det.get("tip_cam0_xyz") if det.get("tip_flag") in (None, "") else None
     kps = {
         c: np.asarray(v, dtype=np.float64).reshape(-1, 3)
         for c, v in _per_cam(det, fields, "keypoints_uvz").items()

@@ -68,9 +68,10 @@ def default_blueprint(
         name="3D (Vicon frame)",
     )
     series = rrb.Tabs(
-        rrb.TimeSeriesView(origin="metrics/xyz_err_mm", name="xyz error (mm)"),
+        rrb.TimeSeriesView(origin="metrics/error_3d_mm", name="3D error (mm)"),
         rrb.TimeSeriesView(origin="metrics/uv_err_px", name="uv error (px)"),
         rrb.TimeSeriesView(origin="metrics/orient_err_deg", name="orientation error (deg)"),
+        rrb.TimeSeriesView(origin="metrics/ypr_err_rad", name="yaw / pitch / roll error (rad)"),
         rrb.TimeSeriesView(origin="metrics/score", name="score"),
         rrb.TimeSeriesView(origin="metrics/stereo", name="stereo consistency"),
         *(

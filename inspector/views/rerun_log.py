@@ -14,7 +14,8 @@ Entity tree (the default blueprint in ``rerun_blueprint`` arranges it):
   ``world/cam0/tip`` (tip frame axes and hand cube), ``world/cam0/gt_tip``,
   ``world/cam0/<pred>/{tip,error}``, ``world/trajectory/*`` (last seconds, per frame) and
   ``world/trajectory_full/*`` (whole sequence, logged static at the end).
-- ``metrics/*``: per-frame scalars (uv error px, xyz error mm, orientation error deg, score,
+- ``metrics/*``: per-frame scalars (uv error px, 3D error mm, orientation error deg, yaw /
+  pitch / roll error rad, score,
   stereo depth and disagreement), batched with ``send_columns``.
 - ``flags/*``: cleaning lanes (``StateChange``): the label's state and each prediction's
   ``ok`` / ``flagged_gt_3cm`` / ``no_detection``.
@@ -77,8 +78,9 @@ IMAGE_FORMATS = ("source", "jpeg", "png", "raw")
 #: Time-series groups: (entity prefix, unit, title).
 METRICS = (
     ("metrics/uv_err_px", "px", "tip uv error"),
-    ("metrics/xyz_err_mm", "mm", "tip xyz error"),
+    ("metrics/error_3d_mm", "mm", "3D error (distance of the tips)"),
     ("metrics/orient_err_deg", "deg", "orientation error"),
+    ("metrics/ypr_err_rad", "rad", "yaw / pitch / roll error"),
     ("metrics/score", "", "detection score"),
     ("metrics/stereo", "m / mm", "stereo consistency"),
 )
@@ -508,7 +510,7 @@ class SequenceLogger:
                         rr.Arrows3D(
                             origins=gt[None],
                             vectors=(p.tip_cam0 - gt)[None],
-                            labels=f"{p.metrics.xyz_err_mm:.0f} mm",
+                            labels=f"{p.metrics.error_3d_mm:.0f} mm",
                         ),
                     )
                 if frame.T_vicon_cam0 is not None:
@@ -530,14 +532,16 @@ class SequenceLogger:
     def _log_metrics(self, scene: FrameScene, t_ns: int) -> None:
         add = self._scalars.add
         f = scene.index
-        if any(np.isfinite(p.metrics.xyz_err_mm) for p in scene.predictions):
-            add("metrics/xyz_err_mm/threshold_3cm", f, t_ns, 30.0)
+        if any(np.isfinite(p.metrics.error_3d_mm) for p in scene.predictions):
+            add("metrics/error_3d_mm/threshold_3cm", f, t_ns, 30.0)
         for p in scene.predictions:
             m, k = p.metrics, p.style.key
             add(f"metrics/uv_err_px/{k}/cam0", f, t_ns, m.uv_err_px[0])
             add(f"metrics/uv_err_px/{k}/cam1", f, t_ns, m.uv_err_px[1])
-            add(f"metrics/xyz_err_mm/{k}", f, t_ns, m.xyz_err_mm)
+            add(f"metrics/error_3d_mm/{k}", f, t_ns, m.error_3d_mm)
             add(f"metrics/orient_err_deg/{k}", f, t_ns, m.orient_err_deg)
+            for axis, v in zip(("yaw", "pitch", "roll"), m.ypr_err_rad, strict=True):
+                add(f"metrics/ypr_err_rad/{k}/{axis}", f, t_ns, v)
             add(f"metrics/score/{k}", f, t_ns, m.score)
             add(f"metrics/stereo/{k}/disagreement_mm", f, t_ns, m.stereo_disagreement_mm)
             add(f"metrics/stereo/{k}/z_pred_m", f, t_ns, m.z_pred_m)

@@ -36,8 +36,14 @@ def log_series_styles(rec: rr.RecordingStream, styles: Sequence[LayerStyle]) -> 
                 ),
                 static=True,
             )
-        for prefix in ("metrics/xyz_err_mm", "metrics/orient_err_deg", "metrics/score"):
+        for prefix in ("metrics/error_3d_mm", "metrics/orient_err_deg", "metrics/score"):
             rec.log(f"{prefix}/{k}", rr.SeriesLines(colors=c, names=name), static=True)
+        for shade, axis in zip((1.0, 0.7, 0.45), ("yaw", "pitch", "roll"), strict=True):
+            rec.log(
+                f"metrics/ypr_err_rad/{k}/{axis}",
+                rr.SeriesLines(colors=[int(v * shade) for v in c], names=f"{name} {axis}"),
+                static=True,
+            )
         rec.log(
             f"metrics/stereo/{k}/disagreement_mm",
             rr.SeriesLines(colors=c, names=f"{name}: z(stereo) - z(pred), mm"),
@@ -54,8 +60,8 @@ def log_series_styles(rec: rr.RecordingStream, styles: Sequence[LayerStyle]) -> 
             static=True,
         )
     rec.log(
-        "metrics/xyz_err_mm/threshold_3cm",
-        rr.SeriesLines(colors=[200, 0, 0], names="review threshold 30 mm"),
+        "metrics/error_3d_mm/threshold_3cm",
+        rr.SeriesLines(colors=[200, 0, 0], names="review threshold: 3D error 30 mm"),
         static=True,
     )
 

@@ -17,7 +17,13 @@ from numpy.typing import NDArray
 
 from inspector.geometry.conventions import T_from_list
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import R_from_q_xyzw, rotation_angle, se3, se3_apply
+from inspector.geometry.transforms import (
+    R_from_q_xyzw,
+    rotation_angle,
+    se3,
+    se3_apply,
+    ypr_from_R,
+)
 
 from .inputs import Detection, FrameInput, Prediction, PredictionSource
 from .overlays import CubeOverlay, hand_cube_overlay, unproject_uvz
@@ -97,18 +103,22 @@ class PredictionMetrics:
     Attributes:
         score: top detection's score (NaN when no detection).
         uv_err_px: (2,) tip pixel error in cam0 and cam1.
-        xyz_err_mm: 3D tip error in cam0, millimetres (prediction unprojected from (u, v, z)).
+        error_3d_mm: the 3D error: distance between the predicted and the labelled tip in
+            cam0, millimetres (the model's tables call its mean / median / p95 "3D error").
         orient_err_deg: geodesic orientation error, degrees.
+        ypr_err_rad: (yaw, pitch, roll) errors of the predicted orientation (wrapped to
+            (-pi, pi], ``ypr_from_R`` of R_cam0_tip), radians: the axes of the tables' MAE.
         z_pred_m: predicted cam0 depth, metres.
         z_stereo_m: cam0 depth from triangulating the predicted (u, v) of both images, metres.
         stereo_disagreement_mm: ``(z_stereo_m - z_pred_m)`` in millimetres.
-        flagged: xyz error above ``FLAG_THRESHOLD_MM`` (would go to review).
+        flagged: 3D error above ``FLAG_THRESHOLD_MM`` (would go to review).
     """
 
     score: float = _NAN
     uv_err_px: tuple[float, float] = (_NAN, _NAN)
-    xyz_err_mm: float = _NAN
+    error_3d_mm: float = _NAN
     orient_err_deg: float = _NAN
+    ypr_err_rad: tuple[float, float, float] = (_NAN, _NAN, _NAN)
     z_pred_m: float = _NAN
     z_stereo_m: float = _NAN
     stereo_disagreement_mm: float = _NAN
@@ -299,12 +309,16 @@ def _metrics(
             if gt_uv is not None and pred_uv is not None
             else _NAN
         )
-    xyz_err = _NAN
+    err_3d = _NAN
     orient_err = _NAN
+    ypr_err = (_NAN, _NAN, _NAN)
     if T_cam0_tip is not None and tip_cam0 is not None:
-        xyz_err = float(np.linalg.norm(tip_cam0 - T_cam0_tip[:3, 3]) * 1000.0)
+        err_3d = float(np.linalg.norm(tip_cam0 - T_cam0_tip[:3, 3]) * 1000.0)
     if T_cam0_tip is not None and R_pred is not None:
         orient_err = float(np.degrees(rotation_angle(T_cam0_tip[:3, :3], R_pred)))
+        d_ypr = np.array(ypr_from_R(R_pred)) - np.array(ypr_from_R(T_cam0_tip[:3, :3]))
+        w = np.pi - np.mod(np.pi - d_ypr, 2 * np.pi)
+        ypr_err = (float(w[0]), float(w[1]), float(w[2]))
     z_pred = float(d.tip_z[0]) if 0 in d.tip_z else _NAN
     z_stereo = _NAN
     if 0 in d.tip_uv and 1 in d.tip_uv:
@@ -314,12 +328,13 @@ def _metrics(
     return PredictionMetrics(
         score=float(d.score),
         uv_err_px=(uv_err[0], uv_err[1]),
-        xyz_err_mm=xyz_err,
+        error_3d_mm=err_3d,
         orient_err_deg=orient_err,
+        ypr_err_rad=ypr_err,
         z_pred_m=z_pred,
         z_stereo_m=z_stereo,
         stereo_disagreement_mm=(z_stereo - z_pred) * 1000.0,
-        flagged=bool(np.isfinite(xyz_err) and xyz_err > FLAG_THRESHOLD_MM),
+        flagged=bool(np.isfinite(err_3d) and err_3d > FLAG_THRESHOLD_MM),
     )
 
 

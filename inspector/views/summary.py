@@ -43,8 +43,11 @@ class _SourceSummary:
     flagged: int = 0
     uv0: RunningStat = field(default_factory=RunningStat)
     uv1: RunningStat = field(default_factory=RunningStat)
-    xyz: RunningStat = field(default_factory=RunningStat)
+    err3d: RunningStat = field(default_factory=RunningStat)
     orient: RunningStat = field(default_factory=RunningStat)
+    ypr: tuple[RunningStat, RunningStat, RunningStat] = field(
+        default_factory=lambda: (RunningStat(), RunningStat(), RunningStat())
+    )
     stereo: RunningStat = field(default_factory=RunningStat)
 
 
@@ -70,8 +73,10 @@ class ErrorSummary:
             s.flagged += int(m.flagged)
             s.uv0.add(m.uv_err_px[0])
             s.uv1.add(m.uv_err_px[1])
-            s.xyz.add(m.xyz_err_mm)
+            s.err3d.add(m.error_3d_mm)
             s.orient.add(m.orient_err_deg)
+            for acc, v in zip(s.ypr, m.ypr_err_rad, strict=True):
+                acc.add(v)
             s.stereo.add(m.stereo_disagreement_mm)
 
     def markdown(self) -> str:
@@ -85,14 +90,16 @@ class ErrorSummary:
                 "",
                 "### Prediction errors (kept frames)",
                 "",
-                "| model | frames | detected | uv MAE cam0 px | uv RMSE px | xyz MAE mm "
-                "| xyz RMSE mm | orient MAE deg | stereo z MAE mm | flagged > 3 cm |",
-                "|---|---|---|---|---|---|---|---|---|---|",
+                "| model | frames | detected | uv MAE cam0 px | uv RMSE px "
+                "| 3D error (mean distance) mm | 3D error (RMS distance) mm | orient MAE deg "
+                "| yaw / pitch / roll MAE rad | stereo z MAE mm | flagged: 3D error > 3 cm |",
+                "|---|---|---|---|---|---|---|---|---|---|---|",
             ]
             for name, s in self.sources.items():
                 lines.append(
                     f"| {name} | {s.frames} | {s.detected} | {s.uv0.mae:.2f} | {s.uv0.rmse:.2f} "
-                    f"| {s.xyz.mae:.1f} | {s.xyz.rmse:.1f} | {s.orient.mae:.1f} "
+                    f"| {s.err3d.mae:.1f} | {s.err3d.rmse:.1f} | {s.orient.mae:.1f} "
+                    f"| {' / '.join(f'{a.mae:.3f}' for a in s.ypr)} "
                     f"| {s.stereo.mae:.1f} | {s.flagged} |"
                 )
         return "\n".join(lines)

@@ -481,7 +481,9 @@ class ViserApp:
             m = p.metrics
             lines.append(
                 f"- {p.source.name}: score {m.score:.2f}, uv err {m.uv_err_px[0]:.1f} px, "
-                f"xyz err {m.xyz_err_mm:.1f} mm, stereo dz {m.stereo_disagreement_mm:.1f} mm"
+                f"3D error {m.error_3d_mm:.1f} mm, yaw / pitch / roll error "
+                f"{' / '.join(f'{v:.2f}' for v in m.ypr_err_rad)} rad, "
+                f"stereo dz {m.stereo_disagreement_mm:.1f} mm"
                 + (" — **flagged > 3 cm**" if m.flagged else "")
             )
         return "\n".join(lines)

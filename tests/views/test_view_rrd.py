@@ -70,7 +70,7 @@ def test_entities_and_blueprint(rrd: Rrd) -> None:
         f"/world/cam0/{PRED}/error",
         "/world/trajectory/gt",
         "/world/trajectory_full/gt",
-        f"/metrics/xyz_err_mm/{PRED}",
+        f"/metrics/error_3d_mm/{PRED}",
         f"/metrics/uv_err_px/{PRED}/cam0",
         f"/metrics/stereo/{PRED}/disagreement_mm",
         f"/metrics/score/{PRED}",
@@ -166,7 +166,7 @@ def test_tips_are_where_the_files_say(
 
 
 def test_metrics_and_flags(rrd: Rrd, labels: dict[int, dict], predictions: dict[int, dict]) -> None:
-    xyz = rrd.rows(f"/metrics/xyz_err_mm/{PRED}:Scalars:scalars")
+    xyz = rrd.rows(f"/metrics/error_3d_mm/{PRED}:Scalars:scalars")
     score = rrd.rows(f"/metrics/score/{PRED}:Scalars:scalars")
     assert sorted(xyz) == sorted(predictions)
     # The fixture's best detection is 4 mm x |(1, -0.5, 2)| off the truth.
