@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from inspector.errors import InputError, ModelError
+from inspector.recording.records import FrameLabel
 
 from .frames import TARGET_FIELDS, FrameSet, SequenceInfo
 from .targets import frame_targets
@@ -149,7 +150,8 @@ def load_sequence(
         users: when given, a sequence of another user yields no frame (images not decoded).
 
     Raises:
-        ModelError: the recording holds no ``/labels`` (not labelled), or a label is malformed.
+        ModelError: the recording holds no ``/labels`` (not labelled).
+        RecordingError: a label is malformed or not finite (``SequenceReader.labels``).
     """
     from inspector.recording.reader import SequenceReader
 
@@ -181,9 +183,7 @@ def load_sequence(
         ts_frames = reader.timestamps_ns
         if seen_frames is not None:
             seen_frames[seq_id] = {int(t) for t in ts_frames}
-        labels: dict[int, dict[str, Any]] = {}
-        for _ts, lab in reader.json_messages(LABELS_TOPIC):
-            labels[int(lab.get("frame_index", -1))] = lab
+        labels: dict[int, FrameLabel] = {lab.frame_index: lab for lab in reader.labels()}
         exclude = exclude or {}
         rows: dict[str, list[Any]] = {
             k: [] for k in ("images", *TARGET_FIELDS, "frame_index", "timestamp_ns")
@@ -194,7 +194,7 @@ def load_sequence(
             if lab is None:
                 continue
             ts = int(ts_frames[i])
-            if not lab.get("kept", False) and not keep_unkept:
+            if not lab.kept and not keep_unkept:
                 continue
             key = (seq_id, ts)
             if key in exclude:
@@ -209,9 +209,9 @@ def load_sequence(
                     num_keypoints=num_keypoints,
                     input_size=input_size,
                 )
-            except (KeyError, ValueError, TypeError) as exc:
+            except ValueError as exc:
                 raise ModelError(
-                    f"malformed label: {exc!r}", path=path, topic=LABELS_TOPIC, frame=i
+                    f"malformed label: {exc}", path=path, topic=LABELS_TOPIC, frame=i
                 ) from None
             fr = reader.frame(i)
             rows["images"].append(

@@ -23,7 +23,7 @@ from .frames import FrameSet
 from .inference import run_frames
 from .train import ScalarCallback, TrainConfig, TrainResult, train
 from .triangulation import triangulate_frames
-from .variants import ModelConfig, build
+from .variants import ModelConfig, SSDAFParts, build
 
 __all__ = [
     "choose_test_users",
@@ -104,14 +104,18 @@ def run_training(
     out.mkdir(parents=True, exist_ok=True)
     h, w = frames.input_size
     parts = build(ModelConfig(variant, image_size=(h, w)))
+    warm: dict[str, Any] | None = None
     if init is not None:
-        src, _ = load_parts(init)
-        if src.config.variant != variant:
-            raise ModelError(
-                f"--init checkpoint is {src.config.variant!r}, not {variant!r}", path=init
-            )
-        parts.model.load_state_dict(src.model.state_dict())
+        warm = warm_start(parts, init)
     test = choose_test_users(frames.users, test_users=test_users, holdout=holdout)
+    if warm is not None:
+        held = warm["test_users"]
+        if held is None or not set(test) <= {int(u) for u in held}:
+            raise ModelError(
+                f"--init checkpoint was not trained with the test users {test} held out "
+                f"(it held out {held}): its weights would leak them",
+                path=init,
+            )
     train_set, _ = frames.split_by_user(test)
     val_set = None
     if val_users:
@@ -126,6 +130,7 @@ def run_training(
         "train_frames_with_box": int(train_set.has_box[:, 0].sum()),
         "sequences": len({int(s) for s in train_set.seq_index}),
         "data": data_description or [],
+        "init": warm,
     }
     t0 = time.time()
     result = train(
@@ -154,6 +159,52 @@ def run_training(
     info["train_config"] = config.__dict__
     run_path.write_text(json.dumps(info, indent=2))
     return result, info
+
+
+def warm_start(parts: SSDAFParts, init: str | Path) -> dict[str, Any]:
+    """Loads a checkpoint's weights into ``parts.model`` before training.
+
+    A checkpoint of the same variant gives every weight. One of another variant with the same
+    input (mono / stereo) and default boxes gives every tensor of the same name and shape (the
+    backbone, the box and class heads, the field head's inner layers): the rest (the field
+    head's last layers, whose size is the variant's number of fields) keep their
+    initialisation. What was taken and what was not is returned and stored in ``run.json``.
+
+    Raises:
+        ModelError: the checkpoint is unreadable, sees another input (1 vs 2 channels) or has
+            other default boxes, or it shares no weight with the variant.
+    """
+    src, payload = load_parts(init)
+    cfg = parts.config
+    if src.model.in_channels != parts.model.in_channels:
+        raise ModelError(
+            f"--init checkpoint {src.config.variant!r} sees {src.model.in_channels} channel(s), "
+            f"{cfg.variant!r} {parts.model.in_channels}",
+            path=init,
+        )
+    if src.config.anchors != cfg.anchors or src.config.image_size != cfg.image_size:
+        raise ModelError(
+            f"--init checkpoint has other default boxes or input size than {cfg.variant!r}",
+            path=init,
+        )
+    own = parts.model.state_dict()
+    theirs = src.model.state_dict()
+    taken = {k: v for k, v in theirs.items() if k in own and own[k].shape == v.shape}
+    if not taken:
+        raise ModelError(f"--init checkpoint shares no weight with {cfg.variant!r}", path=init)
+    own.update(taken)
+    parts.model.load_state_dict(own)
+    skipped = sorted(k for k in own if k not in taken)
+    if skipped:
+        log.info("warm start from %s: %d tensors taken, kept fresh: %s", init, len(taken), skipped)
+    return {
+        "checkpoint": str(init),
+        "checkpoint_sha256": file_sha256(init),
+        "variant": src.config.variant,
+        "tensors_taken": len(taken),
+        "tensors_fresh": skipped,
+        "test_users": (payload.get("extra") or {}).get("test_users"),
+    }
 
 
 def held_out_users(ckpt: str | Path) -> list[int] | None:

@@ -38,6 +38,7 @@ from inspector.errors import InputError
 from inspector.geometry.lift import scale_pixels
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import q_xyzw_from_R
+from inspector.recording.records import Detection, PredictionFrame
 
 from .inference import Runtime, detection_fields, lift_detection, torch_runtime
 from .postprocess import Detections
@@ -66,8 +67,8 @@ def _list(v: Any) -> Any:
 
 def detection_record(
     parts: SSDAFParts, det: Detections, k: int, rig_input: StereoRig, scale: float
-) -> dict[str, Any]:
-    """The JSON record of detection ``k`` of a frame, in the recording's pixels.
+) -> Detection:
+    """The record of detection ``k`` of a frame, in the recording's pixels.
 
     Args:
         rig_input: the recording's rig scaled to the network input.
@@ -81,17 +82,22 @@ def detection_record(
     for comp in parts.components:
         fields.update(comp.record_fields(fields_k, lifted, scale))
     R = lifted.R_cam0_tip
-    return {
-        "score": float(det.scores[k]),
-        "box_xyxy": _box_to_rec(det.boxes[k].numpy(), scale),
-        "anchor_index": int(det.anchor_idxs[k]),
-        "anchor_xyxy": _box_to_rec(anchor_xyxy, scale),
-        "fields": fields,
-        "tip_cam0_xyz": _list(lifted.tip_cam0_xyz),
-        "tip_flag": lifted.tip_flag,
-        "q_cam0_tip_xyzw": None if R is None else q_xyzw_from_R(R).tolist(),
-        "ypr_cam0_tip": _list(lifted.ypr),
-    }
+    # Through the record class: the layout is recordings/README.md's, and every value is
+    # checked (finite, shapes) as any reader will check it.
+    return Detection.from_json(
+        {
+            "score": float(det.scores[k]),
+            "box_xyxy": _box_to_rec(det.boxes[k].numpy(), scale),
+            "anchor_index": int(det.anchor_idxs[k]),
+            "anchor_xyxy": _box_to_rec(anchor_xyxy, scale),
+            "fields": fields,
+            "tip_cam0_xyz": _list(lifted.tip_cam0_xyz),
+            "tip_flag": lifted.tip_flag,
+            "q_cam0_tip_xyzw": None if R is None else q_xyzw_from_R(R).tolist(),
+            "ypr_cam0_tip": _list(lifted.ypr),
+        },
+        f"detections[{k}]",
+    )
 
 
 def frame_record(
@@ -101,24 +107,15 @@ def frame_record(
     timestamp_ns: int,
     rig_input: StereoRig,
     scale: float,
-) -> dict[str, Any]:
-    """The ``/pred/frame`` message of one frame (module docstring)."""
-    dets = [detection_record(parts, det, k, rig_input, scale) for k in range(len(det))]
-    top = dets[0] if dets else None
-    rec: dict[str, Any] = {
-        "frame_index": int(frame_index),
-        "timestamp_ns": int(timestamp_ns),
-        "score": top["score"] if top else 0.0,
-        "box_xyxy": top["box_xyxy"] if top else None,
-        "anchor_index": top["anchor_index"] if top else None,
-    }
-    for c in (0, 1):
-        rec[f"tip_uv{c}"] = top["fields"].get(f"tip_uv{c}") if top else None
-        rec[f"tip_z{c}"] = top["fields"].get(f"tip_z{c}") if top else None
-    for key in ("tip_cam0_xyz", "tip_flag", "q_cam0_tip_xyzw", "ypr_cam0_tip"):
-        rec[key] = top[key] if top else None
-    rec["detections"] = dets
-    return rec
+) -> PredictionFrame:
+    """The ``/pred/frame`` record of one frame (module docstring)."""
+    return PredictionFrame(
+        frame_index=int(frame_index),
+        timestamp_ns=int(timestamp_ns),
+        detections=tuple(
+            detection_record(parts, det, k, rig_input, scale) for k in range(len(det))
+        ),
+    )
 
 
 def predict_recording(
@@ -198,7 +195,7 @@ def predict_recording(
                     writer.write_json(
                         PRED_TOPIC,
                         fr.timestamp_ns,
-                        frame_record(parts, d, fr.index, fr.timestamp_ns, rig_in, scale),
+                        frame_record(parts, d, fr.index, fr.timestamp_ns, rig_in, scale).to_json(),
                     )
                 n += len(batch)
                 if bar is not None:

@@ -1,4 +1,5 @@
-"""From a ``/labels`` message (recordings/README.md) to the training targets of one frame.
+"""From a ``/labels`` record (``inspector.recording.records.FrameLabel``) to the training
+targets of one frame.
 
 All image quantities are rescaled from the recording's pixels to the network input's with
 ``inspector.geometry.lift.scale_pixels``: a 640x480 recording is downscaled by 2 (pixel
@@ -8,13 +9,13 @@ centres: ``u_in = (u + 0.5) * s - 0.5``), a 320x240 one is used as is.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from inspector.geometry.lift import scale_pixels
 from inspector.geometry.transforms import q_xyzw_from_R, ypr_from_R
+from inspector.recording.records import FrameLabel
 
 from .orientation import ray_ypr
 
@@ -54,17 +55,14 @@ class FrameTargets:
     T_cam0_tip: FloatArray
 
 
-def _arr(value: Any, shape: tuple[int, ...]) -> FloatArray:
-    if value is None:
-        return np.full(shape, np.nan)
-    a = np.asarray(value, dtype=np.float64)
-    if a.shape != shape:
-        return np.full(shape, np.nan)
-    return a
+def _keypoints(kp: FloatArray, k: int) -> FloatArray:
+    """(K, 3) keypoints of a camera label, NaN when the label holds another count."""
+    kp = np.asarray(kp, dtype=np.float64)
+    return kp.copy() if kp.shape == (k, 3) else np.full((k, 3), np.nan)
 
 
 def frame_targets(
-    label: dict[str, Any],
+    label: FrameLabel,
     *,
     scale: float,
     T_cam1_cam0: FloatArray,
@@ -74,7 +72,7 @@ def frame_targets(
     """Targets of one frame from its label.
 
     Args:
-        label: the ``/labels`` JSON object of the frame.
+        label: the frame's validated ``/labels`` record.
         scale: network input size / recording size (0.5 for 640x480, 1 for 320x240).
         T_cam1_cam0: (4, 4) the rig's extrinsics (cam0 points -> cam1).
         num_keypoints: K.
@@ -82,36 +80,34 @@ def frame_targets(
             not overlap the image by at least 1 px makes the frame a negative.
 
     Raises:
-        KeyError, ValueError: the label lacks a field the format requires (the caller names the
-        file and frame).
+        ValueError: the label does not hold two cameras.
     """
-    T = np.asarray(label["T_cam0_tip"], dtype=np.float64).reshape(4, 4)
-    cams = label["cams"]
+    T = label.T_cam0_tip
+    cams = label.cams
     if len(cams) != 2:
         raise ValueError(f"expected 2 cameras in 'cams', got {len(cams)}")
     T1 = np.asarray(T_cam1_cam0, dtype=np.float64) @ T
     Rs = [T[:3, :3], T1[:3, :3]]
     ts = [T[:3, 3], T1[:3, 3]]
-    tip_uv = np.stack([scale_pixels(_arr(c.get("tip_uv"), (2,)), scale) for c in cams])
-    tip_z = np.array([_arr(c.get("tip_z"), ()) for c in cams], dtype=np.float64)
+    tip_uv = np.stack([scale_pixels(c.tip_uv, scale) for c in cams])
+    tip_z = np.array([c.tip_z for c in cams], dtype=np.float64)
     tip_range = np.array([np.linalg.norm(t) for t in ts], dtype=np.float64)
     q = np.stack([q_xyzw_from_R(R) for R in Rs])
     ypr = np.stack([np.array(ypr_from_R(R), dtype=np.float64) for R in Rs])
     ypr_ray = np.stack([ray_ypr(R, t) for R, t in zip(Rs, ts, strict=True)])
     kps = []
     for c in cams:
-        kp = _arr(c.get("keypoints_uvz"), (num_keypoints, 3)).copy()
+        kp = _keypoints(c.keypoints_uvz, num_keypoints)
         kp[:, :2] = scale_pixels(kp[:, :2], scale)
         kps.append(kp)
     h, w = input_size
     boxes = np.full((2, 4), np.nan)
     has_box = np.zeros(2, dtype=bool)
     for i, c in enumerate(cams):
-        box = _arr(c.get("box_xyxy"), (4,))
         # A box flagged box_outside_circle still holds the visible part of the hand: a positive.
-        if not np.all(np.isfinite(box)):
+        if c.box_xyxy is None or not np.all(np.isfinite(c.box_xyxy)):
             continue
-        box = scale_pixels(box.reshape(2, 2), scale).reshape(4)
+        box = scale_pixels(c.box_xyxy.reshape(2, 2), scale).reshape(4)
         box = np.array(
             [max(box[0], -0.5), max(box[1], -0.5), min(box[2], w - 0.5), min(box[3], h - 0.5)]
         )
