@@ -8,6 +8,7 @@ import pytest
 from inspector.audit.io import AuditReader
 from inspector.audit.share import region_mask
 from inspector.cli import main
+from inspector.geometry.lift import scale_pixels
 
 from .conftest import HIDDEN_FRAME, NUM_FRAMES
 
@@ -42,7 +43,7 @@ def test_audit_file_contents(audit_file, audit_fixture):
                 mass = inside = area = 0.0
                 for c in (0, 1):
                     ms = [m for m in rec["markers"] if m["cam"] == c and m["visible"]]
-                    uv = (np.array([m["uv"] for m in ms]) + 0.5) * 0.5 - 0.5
+                    uv = scale_pixels(np.array([m["uv"] for m in ms]), 0.5)
                     mk = region_mask(
                         240, 320, uv, [m["radius_px"] * 0.5 for m in ms], dilate_px=3.0
                     )

@@ -9,7 +9,6 @@ from inspector.geometry import (
     pinhole_view,
     se3,
     se3_apply,
-    se3_inverse,
     stereo_rectify,
 )
 
@@ -56,7 +55,7 @@ def test_corresponding_points_share_a_row():
     rect = stereo_rectify(rig)
     p = _points(2000, 0)
     uv_l, ok_l = rect.project_cam0_points(p)
-    uv_r, ok_r = rect.right.project(se3_apply(se3_inverse(rig.T_cam0_cam1), p))
+    uv_r, ok_r = rect.right.project(se3_apply(rig.T_cam1_cam0, p))
     ok = ok_l & ok_r & rect.camera.in_image(uv_l) & rect.camera.in_image(uv_r)
     assert ok.sum() > 1000
     assert np.abs(uv_l[ok, 1] - uv_r[ok, 1]).max() < 1e-6
@@ -78,7 +77,7 @@ def test_remapped_images_put_corresponding_blobs_on_one_row():
     out0, out1 = rect.rectify(img0, img1)
     assert out0.shape == (240, 320) and out0.dtype == np.uint8
     uv_l, _ = rect.project_cam0_points(p)
-    uv_r, _ = rect.right.project(se3_apply(se3_inverse(rig.T_cam0_cam1), p))
+    uv_r, _ = rect.right.project(se3_apply(rig.T_cam1_cam0, p))
     for a, b in zip(uv_l, uv_r, strict=True):
         c0, c1 = _centroid(out0, a), _centroid(out1, b)
         assert abs(c0[1] - c1[1]) < 0.5

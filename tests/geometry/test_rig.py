@@ -123,7 +123,7 @@ def test_project_both_matches_per_camera():
     rig = default_rig()
     p = _hand_points(10, 5)
     proj = rig.project_both(p)
-    uv1, _ = rig.cam1.project(se3_apply(se3_inverse(rig.T_cam0_cam1), p))
+    uv1, _ = rig.cam1.project(se3_apply(rig.T_cam1_cam0, p))
     np.testing.assert_allclose(proj.uv1, uv1)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from inspector.geometry.rig import default_rig
-from inspector.geometry.transforms import se3_apply, se3_inverse
+from inspector.geometry.transforms import se3_apply
 from inspector.recording import SequenceWriter
 from inspector.review.scoring import PredictionBatch
 from inspector.views.overlays import HAND_CUBE_CORNERS_TIP
@@ -22,7 +22,7 @@ def tip_pose(i: int) -> np.ndarray:
 
 
 def cam_label(rig, T_cam0_tip: np.ndarray, cam: int) -> dict:
-    T = T_cam0_tip if cam == 0 else se3_inverse(rig.T_cam0_cam1) @ T_cam0_tip
+    T = T_cam0_tip if cam == 0 else rig.T_cam1_cam0 @ T_cam0_tip
     camera = rig.cam0 if cam == 0 else rig.cam1
     uv, ok = camera.project(T[:3, 3][None])
     corners = se3_apply(T, HAND_CUBE_CORNERS_TIP)
