@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ __all__ = [
     "file_sha256",
     "load_checkpoint",
     "load_parts",
+    "derive_parts",
     "save_checkpoint",
     "strip_checkpoint",
 ]
@@ -146,3 +148,40 @@ def strip_checkpoint(src: str | Path, dst: str | Path) -> None:
     tmp = dst.with_name(dst.name + ".tmp")
     torch.save(payload, tmp)
     os.replace(tmp, dst)
+
+
+def derive_parts(src: SSDAFParts, variant: str) -> SSDAFParts:
+    """A variant whose field components are some of ``src``'s, with ``src``'s trained weights.
+
+    The network is the same but for the field head's last layers, which keep only the rows of
+    the components the target variant has: its outputs for those fields are exactly
+    ``src``'s, at the target's cost (e.g. SSD-AF-StereoTri from SSD-AF-StereoTri-RayBinned:
+    the same tips, without the 60 orientation bins per default box).
+
+    Raises:
+        ModelError: the target sees another input, or lists a component ``src`` does not have.
+    """
+    dst = build(replace(src.config, variant=variant))
+    if dst.stereo != src.stereo:
+        raise ModelError(f"{variant!r} and {src.config.variant!r} see different inputs")
+    src_fields = dict(zip(src.components, src.field_coder.slices, strict=True))
+    keep: list[int] = []
+    for comp in dst.components:
+        if comp not in src_fields:
+            raise ModelError(
+                f"{variant!r} has a field component ({comp.title}) that "
+                f"{src.config.variant!r} lacks"
+            )
+        s = src_fields[comp]
+        keep += list(range(s.start, s.stop))
+    k_src = src.field_coder.num_fields
+    state = src.model.state_dict()
+    own = dst.model.state_dict()
+    for name, value in own.items():
+        if name.startswith("field_head.") and value.shape != state[name].shape:
+            a = value.shape[0] // dst.field_coder.num_fields
+            rows = [j * k_src + i for j in range(a) for i in keep]
+            state[name] = state[name][rows]
+    dst.model.load_state_dict(state)
+    dst.model.eval()
+    return dst

@@ -95,3 +95,33 @@ def test_every_variant_trains_a_few_steps_and_round_trips_through_onnx(tmp_path,
         assert la.R_cam0_tip is None
     elif la.R_cam0_tip is not None:
         np.testing.assert_allclose(la.R_cam0_tip, lb.R_cam0_tip, atol=1e-3)
+
+
+def test_a_sub_variant_derived_from_a_trained_one_gives_the_same_tips():
+    from inspector.geometry.rig import StereoRig
+    from model.checkpoint import derive_parts
+    from model.inference import lift_detection
+
+    from .conftest import tiny_frames
+
+    frames = tiny_frames(4)
+    src = build(tiny_config("stereo-tri-raybinned"))
+    torch.manual_seed(0)
+    for p in src.model.field_head.parameters():  # not the zero-ish initial outputs
+        p.data.normal_(0, 0.1)
+    src.model.eval()
+    dst = derive_parts(src, "stereo-tri")
+    assert dst.field_coder.num_fields == 8 and not dst.has_orientation
+    x, _ = frames.batch([0, 1], stereo=True)
+    with torch.no_grad():
+        a, b = src.model(x), dst.model(x)
+    torch.testing.assert_close(b.field_regression, a.field_regression[..., :8])
+    torch.testing.assert_close(b.cls_logits, a.cls_logits)
+    rig = StereoRig.from_dict(frames.sequences[0].rig)
+    da = src.postprocess(a, src.anchors, top_k=1)[0]
+    db = dst.postprocess(b, dst.anchors, top_k=1)[0]
+    la, lb = lift_detection(src, da, 0, rig), lift_detection(dst, db, 0, rig)
+    np.testing.assert_array_equal(la.tip_uv[1], lb.tip_uv[1])
+    assert la.R_cam0_tip is not None and lb.R_cam0_tip is None
+    with pytest.raises(ModelError, match="lacks"):
+        derive_parts(dst, "stereo-tri-raybinned")
