@@ -2,9 +2,10 @@
 
 Every choice behind a bundled checkpoint is made here, on validation users only (the cards name
 them; the test users give the final figure only): which saved step to bundle, and how the
-stereo-tip variant sets its depth ("fused", "triangulated", "regressed"; ``LiftContext``). The
-network runs once per checkpoint; each depth mode is only a different post-processing of the
-same detections. Prints one line per (checkpoint, mode) with the figures the issue names.
+stereo-tip variant sets its depth ("fused", "triangulated", "regressed"; ``LiftContext``), and
+the box-voting IoU of post-processing (``ModelConfig.vote_iou``). The network runs once per
+checkpoint; each setting is only a different post-processing of the same outputs. Prints one
+line per (checkpoint, vote, mode) with the figures the issue names.
 
 Usage: ``.venv/bin/python bench/model_val.py --data data/val --manifest data/val-truth-clean.json
 --ckpt runs/tri/step_*.pt [--json out.json]``
@@ -26,8 +27,8 @@ import torch  # noqa: E402
 
 from model.checkpoint import load_parts  # noqa: E402
 from model.evaluate import evaluate_detections  # noqa: E402
-from model.inference import run_frames  # noqa: E402
 from model.pipeline import prepare_frames  # noqa: E402
+from model.postprocess import PostProcessor  # noqa: E402
 from model.stereo_tip import StereoTipCoder  # noqa: E402
 from model.triangulation import triangulate_frames  # noqa: E402
 
@@ -57,6 +58,26 @@ def _line(name: str, res: dict) -> str:
     )
 
 
+def _detections_per_vote(parts, frames, votes: list[float]) -> dict[float, list]:  # noqa: ANN001
+    """Top-5 detections of every frame for each box-voting IoU, the network run once."""
+    pps = {
+        v: PostProcessor(
+            parts.box_coder, parts.field_coder, image_size=parts.config.image_size, vote_iou=v
+        )
+        for v in votes
+    }
+    dets: dict[float, list] = {v: [] for v in votes}
+    model = parts.model.eval()
+    for start in range(0, len(frames), 16):
+        idx = np.arange(start, min(len(frames), start + 16))
+        x, _ = frames.batch(idx, stereo=parts.stereo)
+        with torch.inference_mode():
+            out = model(x)
+        for v, pp in pps.items():
+            dets[v].extend(pp(out, parts.model.anchors, top_k=5))
+    return dets
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", nargs="+", required=True)
@@ -64,8 +85,10 @@ def main() -> None:
     ap.add_argument("--ckpt", nargs="+", type=Path, required=True)
     ap.add_argument("--users", default="7,14", help="validation users")
     ap.add_argument("--triangulate", action="store_true", help="mono checkpoints: 2D x2 + rig")
+    ap.add_argument("--vote", default="0", help="box-voting IoUs to try, comma-separated (0: off)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
+    args.vote = [float(v) for v in args.vote.split(",")]
     torch.set_num_threads(1)
     frames = prepare_frames(args.data, manifest=args.manifest)
     users = [int(u) for u in args.users.split(",")]
@@ -82,13 +105,14 @@ def main() -> None:
             out[f"{ckpt}:triangulate"] = res
             print(_line(f"{ckpt.name} x2 + triangulation", res))
             continue
-        dets = run_frames(parts, frames)
+        per_vote = _detections_per_vote(parts, frames, args.vote)
         stereo_tip = any(isinstance(c, StereoTipCoder) for c in parts.components)
         modes = MODES if stereo_tip else ("fused",)
-        for mode in modes:
-            res = evaluate_detections(parts, frames, dets, depth_mode=mode)
-            out[f"{ckpt}:{mode}"] = res
-            print(_line(f"{ckpt.name} {mode}", res), flush=True)
+        for vote, dets in per_vote.items():
+            for mode in modes:
+                res = evaluate_detections(parts, frames, dets, depth_mode=mode)
+                out[f"{ckpt}:vote{vote:g}:{mode}"] = res
+                print(_line(f"{ckpt.name} vote {vote:g} {mode}", res), flush=True)
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=1))
 

@@ -152,6 +152,11 @@ class UVZCoder(FieldComponent):
     def tip_cams(self) -> tuple[int, ...]:
         return (self.cam,)
 
+    @property
+    def vote_fields(self) -> tuple[str, ...]:  # type: ignore[override]
+        c = self.cam
+        return (f"tip_uv{c}", f"tip_z{c}") if self.with_z else (f"tip_uv{c}",)
+
     def field_names(self) -> list[str | None]:
         c = self.cam
         return [f"t_u{c}", f"t_v{c}"] + ([f"t_z{c}"] if self.with_z else [])
@@ -311,6 +316,10 @@ class FieldCoder:
     def field_names(self) -> list[str | None]:
         """Every field's name (``t_u0`` ...; None where the field is no audit target)."""
         return [n for c in self.components for n in c.field_names()]
+
+    def vote_fields(self) -> list[str]:
+        """Decoded outputs that box voting may average (``PostProcessor.vote_iou``)."""
+        return [n for c in self.components for n in c.vote_fields]
 
 
 # The orientation and stereo-tip components live in their own modules; they are part of this

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
@@ -122,6 +122,8 @@ class FieldComponent:
     predicts_position = False
     #: True when the component sets ``LiftState.R_cam0_tip``.
     predicts_orientation = False
+    #: Decoded outputs that box voting may average (continuous, in image or metric units).
+    vote_fields: ClassVar[tuple[str, ...]] = ()
 
     @property
     def title(self) -> str:

@@ -8,7 +8,7 @@ import torch
 from torch import Tensor
 
 from .coders import BoxCoder, FieldCoder
-from .ops import nms
+from .ops import box_iou, nms
 from .ssd import SSDAFOutput
 
 __all__ = ["Detections", "PostProcessor"]
@@ -50,6 +50,11 @@ class PostProcessor:
         detections_per_img: detections kept after NMS by default (the top-k of the prediction
             files); a call's ``top_k`` overrides it for that call only (the post-processor is
             shared, never changed by its callers).
+        vote_iou: when > 0, the continuous position fields of each kept detection (the
+            components' ``vote_fields``: tips, depths, ranges) are the score-weighted mean over
+            the candidates whose box overlaps its box by at least this IoU (box voting, Gidaris
+            and Komodakis 2015): neighbouring default boxes see the same hand and their errors
+            partly cancel. Boxes, scores and the other fields stay the top detection's.
     """
 
     def __init__(
@@ -62,6 +67,7 @@ class PostProcessor:
         topk_candidates: int = 100,
         nms_thresh: float = 0.45,
         detections_per_img: int = 5,
+        vote_iou: float = 0.0,
     ) -> None:
         self.box_coder = box_coder
         self.field_coder = field_coder
@@ -70,6 +76,7 @@ class PostProcessor:
         self.topk_candidates = topk_candidates
         self.nms_thresh = nms_thresh
         self.detections_per_img = detections_per_img
+        self.vote_iou = vote_iou
 
     @torch.no_grad()
     def __call__(
@@ -100,7 +107,32 @@ class PostProcessor:
             boxes[:, 0::2] = boxes[:, 0::2].clamp(-0.5, w - 0.5)
             boxes[:, 1::2] = boxes[:, 1::2].clamp(-0.5, h - 0.5)
             kept = nms(boxes, top_scores, self.nms_thresh, max_keep=keep_n)
-            idx = idx[kept]
-            fields = self.field_coder.decode(outputs.field_regression[i, idx], anchors[idx])
-            result.append(Detections(boxes[kept], top_scores[kept], idx, fields))
+            fields = self.field_coder.decode(
+                outputs.field_regression[i, idx[kept]], anchors[idx[kept]]
+            )
+            if self.vote_iou > 0.0 and len(kept):
+                self._vote(
+                    fields, outputs.field_regression[i, idx], anchors[idx], boxes, kept, top_scores
+                )
+            result.append(Detections(boxes[kept], top_scores[kept], idx[kept], fields))
         return result
+
+    def _vote(
+        self,
+        fields: dict[str, Tensor],
+        rel: Tensor,
+        anchors: Tensor,
+        boxes: Tensor,
+        kept: Tensor,
+        scores: Tensor,
+    ) -> None:
+        """Replaces the vote fields of the kept detections by their neighbours' weighted mean."""
+        names = self.field_coder.vote_fields()
+        if not names:
+            return
+        cand = self.field_coder.decode(rel, anchors)
+        w = (box_iou(boxes[kept], boxes) >= self.vote_iou).to(scores.dtype) * scores[None]
+        w = w / w.sum(dim=1, keepdim=True).clamp(min=1e-12)
+        for name in names:
+            v = cand[name]
+            fields[name] = torch.einsum("kc,c...->k...", w.to(v.dtype), v)

@@ -69,6 +69,14 @@ class StereoTipCoder(FieldComponent):
     w_scale: float = 0.1
 
     predicts_position = True
+    vote_fields = (
+        "tip_uv0",
+        "tip_uv1",
+        "tip_range0",
+        "sigma_uv0_px",
+        "sigma_shift_px",
+        "sigma_range_m",
+    )
 
     @property
     def title(self) -> str:

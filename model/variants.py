@@ -58,6 +58,8 @@ class ModelConfig:
         depth_multiplier: MobileNet width multiplier (0.25).
         anchors: default-box configuration.
         num_keypoints: keypoints per image of the MultiplePoint variant.
+        vote_iou: box voting of the position fields in post-processing (0: off; see
+            ``PostProcessor``); chosen on validation users for a bundle.
     """
 
     variant: str
@@ -65,6 +67,7 @@ class ModelConfig:
     depth_multiplier: float = 0.25
     anchors: AnchorConfig = field(default_factory=AnchorConfig)
     num_keypoints: int = 4
+    vote_iou: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -73,6 +76,7 @@ class ModelConfig:
             "depth_multiplier": self.depth_multiplier,
             "anchors": self.anchors.to_dict(),
             "num_keypoints": self.num_keypoints,
+            "vote_iou": self.vote_iou,
         }
 
     @classmethod
@@ -84,6 +88,7 @@ class ModelConfig:
                 depth_multiplier=float(d["depth_multiplier"]),
                 anchors=AnchorConfig.from_dict(d["anchors"]),
                 num_keypoints=int(d.get("num_keypoints", 4)),
+                vote_iou=float(d.get("vote_iou", 0.0)),
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ModelError(f"model config is malformed ({exc!r})", field="config") from exc
@@ -178,7 +183,9 @@ def _assemble(config: ModelConfig, spec: VariantSpec) -> SSDAFParts:
         box_coder=box_coder,
         field_coder=field_coder,
         loss=SSDAFLoss(box_coder, field_coder, SSDMatcher(0.5)),
-        postprocess=PostProcessor(box_coder, field_coder, image_size=config.image_size),
+        postprocess=PostProcessor(
+            box_coder, field_coder, image_size=config.image_size, vote_iou=config.vote_iou
+        ),
     )
 
 
