@@ -8,6 +8,7 @@ cleaning state). Pure numpy: no viewer, no file.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -22,11 +23,12 @@ from inspector.geometry.transforms import (
     se3_apply,
     ypr_from_R,
 )
-from inspector.recording.records import Detection, FrameLabel, PredictionFrame
+from inspector.recording.records import Detection, FrameLabel, PredictionFrame, TrackInfo
 
 from .inputs import FrameInput, PredictionSource
-from .overlays import CubeOverlay, hand_cube_overlay, unproject_uvz
+from .overlays import HAND_CUBE_CORNERS_TIP, CubeOverlay, hand_cube_overlay, unproject_uvz
 from .style import GT_STYLE, LayerStyle, prediction_style
+from .uncertainty import TipUncertainty, tip_uncertainty
 
 __all__ = [
     "FLAG_THRESHOLD_MM",
@@ -111,6 +113,8 @@ class PredictionMetrics:
         z_stereo_m: cam0 depth from triangulating the predicted (u, v) of both images, metres.
         stereo_disagreement_mm: ``(z_stereo_m - z_pred_m)`` in millimetres.
         flagged: 3D error above ``FLAG_THRESHOLD_MM`` (would go to review).
+        track_sigma_mm: a track's tip standard deviation along its least certain axis,
+            millimetres (NaN for a model's per-frame predictions).
     """
 
     score: float = _NAN
@@ -122,6 +126,7 @@ class PredictionMetrics:
     z_stereo_m: float = _NAN
     stereo_disagreement_mm: float = _NAN
     flagged: bool = False
+    track_sigma_mm: float = _NAN
 
     @property
     def state(self) -> str:
@@ -143,6 +148,8 @@ class PredictionScene:
         tip_cam0: (3,) predicted tip in cam0, metres, or None.
         R_cam0_tip: (3, 3) predicted orientation, or None.
         metrics: errors against the label.
+        uncertainty: a track's tip covariance as drawn (``inspector track`` files), or None.
+        track: a track's account of the frame (status, association), or None.
     """
 
     source: PredictionSource
@@ -152,6 +159,8 @@ class PredictionScene:
     tip_cam0: FloatArray | None
     R_cam0_tip: FloatArray | None
     metrics: PredictionMetrics
+    uncertainty: TipUncertainty | None = None
+    track: TrackInfo | None = None
 
 
 @dataclass(frozen=True)
@@ -199,7 +208,11 @@ def _finite(a: FloatArray | None) -> FloatArray | None:
 
 
 def _gt_overlays(
-    label: FrameLabel, rig: StereoRig, cube: bool, samples: int
+    label: FrameLabel,
+    rig: StereoRig,
+    cube: bool,
+    samples: int,
+    corners_tip: FloatArray,
 ) -> tuple[Overlay2D, Overlay2D]:
     out = []
     for i, camera in enumerate((rig.cam0, rig.cam1)):
@@ -207,8 +220,12 @@ def _gt_overlays(
         overlay = None
         if cube:
             T_cam_tip = label.T_cam_tip(i, rig.T_cam1_cam0)
-            overlay = hand_cube_overlay(camera, T_cam_tip, samples_per_edge=samples)
-        kp_uv = c.keypoints_uvz[:, :2] if len(c.keypoints_uvz) else None
+            overlay = hand_cube_overlay(
+                camera, T_cam_tip, samples_per_edge=samples, corners_tip=corners_tip
+            )
+        kp = c.keypoints_uvz
+        # A keypoint the camera cannot project is stored as null (NaN here): leave it out.
+        kp_uv = kp[np.all(np.isfinite(kp[:, :2]), axis=1), :2] if len(kp) else None
         out.append(
             Overlay2D(
                 GT_STYLE,
@@ -332,6 +349,7 @@ def build_frame_scene(
     *,
     samples_per_edge: int = 32,
     cube: bool = True,
+    corners_tip: FloatArray = HAND_CUBE_CORNERS_TIP,
 ) -> FrameScene:
     """Computes the overlays, poses and metrics of one frame.
 
@@ -341,6 +359,8 @@ def build_frame_scene(
         sources: the prediction files.
         samples_per_edge: hand-cube edge resolution.
         cube: project the hand cube (False when only poses and metrics are wanted).
+        corners_tip: (8, 3) the cube's corners in the tip frame, metres (the sequence's
+            ``SequenceInfo.hand_cube_tip``).
 
     Returns:
         The frame's scene.
@@ -348,7 +368,9 @@ def build_frame_scene(
     label = frame.label
     T_cam0_tip = label.T_cam0_tip if label is not None else None
     T_vicon_cam0 = label.T_vicon_cam0 if label is not None else None
-    gt = _gt_overlays(label, rig, cube, samples_per_edge) if label is not None else None
+    gt = (
+        _gt_overlays(label, rig, cube, samples_per_edge, corners_tip) if label is not None else None
+    )
     preds = []
     matched = list(frame.matched_anchors_xyxy)
     for i, (source, pred) in enumerate(zip(sources, frame.predictions, strict=False)):
@@ -361,6 +383,12 @@ def build_frame_scene(
         if d is not None and d.q_cam0_tip_xyzw is not None:
             R_pred = R_from_q_xyzw(d.q_cam0_tip_xyzw)
         anchors = matched[i] if i < len(matched) else None
+        unc = None
+        if d is not None and tip is not None and d.tip_cov_cam0 is not None:
+            unc = tip_uncertainty(tip, d.tip_cov_cam0, rig)
+        metrics = _metrics(d, tip, R_pred, label, T_cam0_tip, rig)
+        if unc is not None:
+            metrics = dataclasses.replace(metrics, track_sigma_mm=unc.sigma_mm)
         preds.append(
             PredictionScene(
                 source=source,
@@ -373,7 +401,9 @@ def build_frame_scene(
                 ),
                 tip_cam0=tip,
                 R_cam0_tip=R_pred,
-                metrics=_metrics(d, tip, R_pred, label, T_cam0_tip, rig),
+                metrics=metrics,
+                uncertainty=unc,
+                track=pred.track,
             )
         )
     return FrameScene(

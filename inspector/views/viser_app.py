@@ -26,12 +26,12 @@ import viser
 from inspector.errors import InputError
 from inspector.geometry.conventions import viser_from_T
 from inspector.geometry.rig import StereoRig
-from inspector.geometry.transforms import se3_apply
+from inspector.geometry.transforms import q_wxyz_from_R, se3_apply
 
 from .draw import DrawLayers, draw_camera
 from .inputs import FrameInput, PredictionSource, SequenceInfo
 from .net import check_port_free
-from .overlays import HAND_CUBE_CORNERS_TIP, HAND_CUBE_EDGES
+from .overlays import cube_edge_indices
 from .scene import FrameScene, build_frame_scene, predicted_tip
 from .style import ERROR_COLOR, GT_STYLE, prediction_style
 from .summary import ErrorSummary
@@ -118,6 +118,8 @@ class ViserApp:
         check_port_free(host, port, what="--port")
         self.source = source
         self.rig = source.rig
+        #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
+        self.corners_tip = source.info().hand_cube_tip
         self.sources: Sequence[PredictionSource] = list(source.sources)
         self.styles = [prediction_style(i, s.name) for i, s in enumerate(self.sources)]
         self.num_frames = source.num_frames
@@ -199,16 +201,35 @@ class ViserApp:
             "/world/headset", axes_length=0.08, axes_radius=0.003, visible=False
         )
         self.h_tip = sc.add_frame("/world/cam0/tip", axes_length=0.04, axes_radius=0.0015)
-        edges = HAND_CUBE_CORNERS_TIP[HAND_CUBE_EDGES]
+        edges = self.corners_tip[cube_edge_indices(self.corners_tip)]
         self.h_cube = sc.add_line_segments(
             "/world/cam0/tip/hand_cube", edges, GT_STYLE.color, thickness=0.0015
         )
         self.h_gt_tip = sc.add_icosphere("/world/cam0/gt_tip", radius=0.006, color=GT_STYLE.color)
         self.h_pred_tip = []
         self.h_error = []
+        self.h_uncertainty = []  # a track's 2-sigma tip ellipsoid (scaled unit sphere)
+        self.h_pred_frame = []  # predicted (or tracked) orientation
         for style in self.styles:
             self.h_pred_tip.append(
                 sc.add_icosphere(f"/world/cam0/{style.key}/tip", radius=0.006, color=style.color)
+            )
+            self.h_uncertainty.append(
+                sc.add_icosphere(
+                    f"/world/cam0/{style.key}/uncertainty",
+                    radius=1.0,
+                    color=style.color,
+                    opacity=0.3,
+                    visible=False,
+                )
+            )
+            self.h_pred_frame.append(
+                sc.add_frame(
+                    f"/world/cam0/{style.key}/tip_frame",
+                    axes_length=0.03,
+                    axes_radius=0.001,
+                    visible=False,
+                )
             )
             self.h_error.append(
                 sc.add_line_segments(
@@ -324,7 +345,7 @@ class ViserApp:
             lines.append(f"- predictions: **{s.name}** ({s.variant})")
         cam = self.rig.cam0
         lines.append(
-            f"- cam0: fx {cam.fx:.1f}, cx {cam.cx:.1f}, cy {cam.cy:.1f}, "
+            f"- cam0: {cam.model}, fx {cam.fx:.1f}, cx {cam.cx:.1f}, cy {cam.cy:.1f}, "
             f"theta_max {np.degrees(cam.theta_max):.0f} deg; baseline "
             f"{self.rig.baseline_m * 1000:.0f} mm"
         )
@@ -418,7 +439,7 @@ class ViserApp:
 
     def _show(self, i: int) -> None:
         frame = self.source.frame(i)
-        scene = build_frame_scene(frame, self.rig, self.sources)
+        scene = build_frame_scene(frame, self.rig, self.sources, corners_tip=self.corners_tip)
         layers = self._layers()
         images = [
             draw_camera(frame.images[c], scene, c, layers) if frame.images[c] is not None else None
@@ -460,6 +481,19 @@ class ViserApp:
                 ok = p is not None and p.tip_cam0 is not None
                 self.h_pred_tip[k].visible = ok and on
                 self.h_error[k].visible = ok and on and has_gt and bool(self.g_error.value)
+                u = p.uncertainty if p is not None else None
+                self.h_uncertainty[k].visible = u is not None and on
+                if u is not None:
+                    self.h_uncertainty[k].position = u.center_cam0
+                    self.h_uncertainty[k].wxyz = q_wxyz_from_R(u.R_cam0_axes)
+                    self.h_uncertainty[k].scale = tuple(
+                        float(a) for a in np.maximum(u.half_axes_m, 1e-5)
+                    )
+                R = p.R_cam0_tip if ok else None
+                self.h_pred_frame[k].visible = R is not None and on
+                if R is not None:
+                    self.h_pred_frame[k].wxyz = q_wxyz_from_R(R)
+                    self.h_pred_frame[k].position = p.tip_cam0
                 if ok:
                     self.h_pred_tip[k].position = p.tip_cam0
                     if has_gt:
@@ -485,6 +519,11 @@ class ViserApp:
                 f"{' / '.join(f'{v:.2f}' for v in m.ypr_err_rad)} rad, "
                 f"stereo dz {m.stereo_disagreement_mm:.1f} mm"
                 + (" — **flagged > 3 cm**" if m.flagged else "")
+                + (
+                    f" — track `{p.track.status}`, sigma {m.track_sigma_mm:.1f} mm"
+                    if p.track is not None
+                    else ""
+                )
             )
         return "\n".join(lines)
 
