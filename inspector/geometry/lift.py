@@ -51,7 +51,8 @@ MIN_BZ = float(np.cos(np.radians(87.0)))
 
 
 class UnprojectingCamera(Protocol):
-    """What lifting needs from a camera model."""
+    """What lifting needs from a camera: the ``unproject`` of ``camera_model.CameraModel`` (so
+    any ``CameraModel``, Kannala-Brandt, Fisheye624 or pinhole, serves)."""
 
     def unproject(self, uv: ArrayLike) -> tuple[FloatArray, BoolArray]:
         """(..., 2) pixels to (..., 3) unit bearings in the camera frame and (...,) validity."""

@@ -118,3 +118,32 @@ def test_scale_pixels_keeps_pixel_centres():
     uv = np.array([[12.25, 100.0], [300.0, 7.5]])
     np.testing.assert_allclose(scale_pixels(scale_pixels(uv, 0.5), 2.0), uv)
     np.testing.assert_allclose(scale_pixels(uv, [0.5, 0.25])[0], [5.875, 24.625])
+
+
+def test_lifting_through_a_fisheye624_camera():
+    """The rule needs only ``unproject``: a real Aria SLAM camera (Fisheye624) lifts exactly."""
+    import json
+    from pathlib import Path
+
+    from inspector.geometry.fisheye624 import Fisheye624Camera
+
+    data = Path(__file__).resolve().parents[1] / "data" / "hot3d"
+    line = json.loads((data / "aria_online_calibration.jsonl").read_text().splitlines()[0])
+    params = next(
+        c["Projection"]["Params"]
+        for c in line["CameraCalibrations"]
+        if c["Label"].startswith("camera-slam")
+    )
+    cam = Fisheye624Camera.from_params(640, 480, params)
+    p = np.array([[0.1, -0.05, 0.4], [0.35, 0.1, 0.12], [-0.2, 0.2, 0.3]])
+    uv, ok = cam.project(p)
+    assert ok.all()
+    pts, valid = unproject_range(cam, uv, np.linalg.norm(p, axis=1))
+    assert valid.all()
+    np.testing.assert_allclose(pts, p, atol=1e-7)
+    pts, valid = unproject_uvz(cam, uv, p[:, 2])
+    # 71 degrees off-axis for the second point: still forward enough for a z depth.
+    assert valid.all()
+    np.testing.assert_allclose(pts, p, atol=1e-7)
+    far = lift_tip(cam, np.array([5000.0, 0.0]), 0.4)
+    assert far.flag_names() == ["outside_fov"]
