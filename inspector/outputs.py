@@ -49,6 +49,7 @@ __all__ = [
     "output_error",
     "remove_stale_temporaries",
     "same_file",
+    "temporaries_of",
     "write_bytes",
     "write_json",
     "write_text",
@@ -133,6 +134,7 @@ def check_output(
     *,
     inputs: Iterable[PathLike | None] = (),
     parents: bool = False,
+    probe: bool = True,
 ) -> Path:
     """Checks that ``target`` may be written as a file, before any work is done.
 
@@ -142,6 +144,8 @@ def check_output(
             not be, compared by inode.
         parents: create missing parent folders (for outputs users expect to be created, such
             as a run folder); otherwise a missing folder is an error.
+        probe: also create (and remove) an empty temporary beside the target, which catches
+            what permission bits do not tell (``/proc``, a read-only or full file system).
 
     Returns:
         The path that will be replaced (``target`` with a symlink followed).
@@ -149,6 +153,7 @@ def check_output(
     Raises:
         InputError: the target is a folder, not a regular file, read-only, one of the inputs,
             or its folder is missing (without ``parents``), not a folder or not writable.
+        OutputError: the probe cannot create a file there.
     """
     path = _resolve_target(target)
     st = _stat(path)
@@ -172,8 +177,7 @@ def check_output(
             same_name = os.path.abspath(hit) == os.path.abspath(target)
             how = "" if same_name else " (a hard link or another path to it)"
             raise InputError(
-                f"the output is the input {hit}{how}; it would be overwritten: choose another "
-                "output name",
+                f"the output would overwrite the input {hit}{how}: choose another output name",
                 path=target,
             )
     folder = path.parent
@@ -186,11 +190,19 @@ def check_output(
         except OSError as exc:
             raise _os_error(exc, folder, creating_folder=True) from None
     elif not stat.S_ISDIR(fst.st_mode):
-        raise InputError("the output's folder is not a folder", path=folder)
+        raise InputError("output folder does not exist (that path is a file)", path=folder)
     elif not os.access(folder, os.W_OK | os.X_OK):
         if _read_only_fs(folder):
             raise InputError("output folder is on a read-only file system", path=folder)
         raise InputError("output folder is not writable", path=folder)
+    if probe:
+        # os.access says yes to root everywhere, /proc included: creating a file tells.
+        tmp = _temp_name(path)
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+        except OSError as exc:
+            raise _os_error(exc, Path(target)) from None
+        os.unlink(tmp)
     return path
 
 
@@ -260,6 +272,12 @@ def _os_error(exc: OSError, path: Path, *, creating_folder: bool = False) -> Ins
     if code == errno.EISDIR:
         return OutputError(f"{what} is a folder; give a file name", path=path)
     if code in (errno.ENOENT, errno.ENOTDIR):
+        if path.parent.is_dir():  # a folder that refuses new files: /proc, /sys
+            return OutputError(
+                f"{what} cannot be created in {path.parent} ({exc.strerror}): not a folder for "
+                "files",
+                path=path,
+            )
         return OutputError(f"{what}'s folder does not exist or is not a folder", path=path)
     if code == errno.EFBIG:
         return OutputError(f"{what} is too large for its file system", path=path)
@@ -322,6 +340,24 @@ def _pid_alive(pid: int) -> bool:
     except (PermissionError, OverflowError):
         return True  # another user's process (or nonsense): leave its file alone
     return True
+
+
+def temporaries_of(target: PathLike) -> list[Path]:
+    """Temporaries of ``target`` beside it (of running or killed writers), oldest first."""
+    path = Path(target)
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return []
+    found = []
+    for entry in entries:
+        m = _TMP_RE.match(entry.name)
+        if m is not None and m["name"] == path.name:
+            try:
+                found.append((entry.stat().st_mtime, Path(entry.path)))
+            except OSError:
+                continue
+    return [p for _, p in sorted(found)]
 
 
 def remove_stale_temporaries(target: PathLike) -> list[Path]:
@@ -410,7 +446,7 @@ class AtomicOutput:
     ) -> None:
         self.requested = Path(target)
         self._inputs = [Path(p) for p in inputs if p is not None]
-        self.target = check_output(target, inputs=self._inputs, parents=parents)
+        self.target = check_output(target, inputs=self._inputs, parents=parents, probe=False)
         if clean_stale:
             remove_stale_temporaries(self.target)
         st = _stat(self.target)
@@ -442,10 +478,7 @@ class AtomicOutput:
             self.commit()
             return False
         assert ev is not None
-        err = self.error_for(ev)
-        self.discard()
-        if isinstance(err, OutputError) and err.detail.startswith("disk full"):
-            err = _disk_full(self.requested)  # the free space once the temporary is gone
+        err = self.fail(ev)
         if err is not None:
             raise err from None
         return False
@@ -453,6 +486,15 @@ class AtomicOutput:
     def error_for(self, exc: BaseException) -> InspectorError | None:
         """The one-line error for ``exc`` raised while writing this output (see `output_error`)."""
         return output_error(exc, self.requested, written=[self.tmp, self.target])
+
+    def fail(self, exc: BaseException) -> InspectorError | None:
+        """`discard` after ``exc``; returns its one-line error (None: not a file-system error,
+        re-raise ``exc``). A full disk's free space is measured once the temporary is gone."""
+        err = self.error_for(exc)
+        self.discard()
+        if isinstance(err, OutputError) and err.detail.startswith("disk full"):
+            err = _disk_full(self.requested)
+        return err
 
     def commit(self) -> Path:
         """fsyncs the temporary, renames it over the target, fsyncs the folder.
@@ -470,7 +512,7 @@ class AtomicOutput:
                     f"({self.tmp})",
                     path=self.requested,
                 )
-            check_output(self.target, inputs=self._inputs)
+            check_output(self.target, inputs=self._inputs, probe=False)
             _fsync_file(self.tmp)
             os.replace(self.tmp, self.target)
             self.done = True

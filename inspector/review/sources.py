@@ -9,7 +9,6 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,6 +17,7 @@ from inspector.errors import RecordingError
 from inspector.geometry.rig import StereoRig
 from inspector.labelling.cube import hand_cube_from_metadata
 from inspector.recording import SequenceReader
+from inspector.recording.records import FrameLabel
 
 LABELS_TOPIC = "/labels"
 
@@ -40,8 +40,8 @@ class RecordingSource:
                 path=self.path,
                 topic=LABELS_TOPIC,
             )
-        self._labels: list[dict[str, Any]] | None = None
-        self._by_frame: dict[int, dict[str, Any]] | None = None
+        self._labels: list[FrameLabel] | None = None
+        self._by_frame: dict[int, FrameLabel] | None = None
         self._lock = threading.Lock()
 
     @property
@@ -54,16 +54,15 @@ class RecordingSource:
         ``labelling.hand_cube_tip``: the paper's hand cube, or an imported object's box)."""
         return hand_cube_from_metadata(self.reader.metadata.get("labelling"))
 
-    def labels(self) -> list[dict[str, Any]]:
+    def labels(self) -> list[FrameLabel]:
+        """Every ``/labels`` record in frame order, validated (RecordingError names a bad one)."""
         with self._lock:
             if self._labels is None:
-                self._labels = [obj for _ts, obj in self.reader.json_messages(LABELS_TOPIC)]
-                self._by_frame = {
-                    int(lab["frame_index"]): lab for lab in self._labels if "frame_index" in lab
-                }
+                self._labels = list(self.reader.labels())
+                self._by_frame = {lab.frame_index: lab for lab in self._labels}
             return self._labels
 
-    def label(self, frame_index: int) -> dict[str, Any] | None:
+    def label(self, frame_index: int) -> FrameLabel | None:
         self.labels()
         assert self._by_frame is not None
         return self._by_frame.get(int(frame_index))

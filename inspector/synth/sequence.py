@@ -46,9 +46,10 @@ from .config import parse_size as parse_size
 from .controller import MARKER_RADIUS_M, VERSIONS, get_controller
 from .imu import IMU_RATE_HZ, ImuModel
 from .lighting import get_lighting
+from .markers import VISIBLE_AREA_PX, MarkerMode, check_marker_mode
 from .motion import Motion
 from .patterns import PATTERNS
-from .render import OBJ_MARKER, Board, Primitives, Renderer, occluded
+from .render import Board, Primitives, Renderer
 from .room import Room, bake_environment
 from .scene import SceneBuilder
 from .users import get_user
@@ -144,6 +145,10 @@ class SequenceSimulator:
             r_calib_noise,
         ) = (np.random.default_rng(s) for s in seq.spawn(12))
         self.rng_render = r_render
+        # Per-frame noise offsets come from their own stream keyed by the frame index, so that
+        # any frame renders identically on its own (``render_frame(i, markers="never")`` is the
+        # marker-free twin of the written frame i, pixel for pixel away from the markers).
+        self._frame_entropy = [int(v) for v in seq.spawn(1)[0].generate_state(2)]
         digest = hashlib.sha256(c.key().encode()).hexdigest()
         self.sequence_id = str(uuid.UUID(digest[:32], version=5))
         self.t0_ns = _EPOCH_NS + (int(digest[32:40], 16) % 10**7) * 10**9
@@ -206,11 +211,26 @@ class SequenceSimulator:
         T0 = T_vicon_head @ self.T_head_cam0
         return T0, T0 @ self.rig.T_cam0_cam1
 
-    def render_frame(self, i: int, *, with_mask: bool = False) -> FrameResult:
-        """Renders frame i (0 <= i < frames) and computes its truth record."""
+    def frame_rng(self, i: int) -> np.random.Generator:
+        """The generator of frame i's sensor-noise offsets (the same on every call)."""
+        return np.random.default_rng([*self._frame_entropy, int(i)])
+
+    def render_frame(
+        self, i: int, *, with_mask: bool = False, markers: MarkerMode | None = None
+    ) -> FrameResult:
+        """Renders frame i (0 <= i < frames) and computes its truth record.
+
+        Args:
+            i: frame index.
+            with_mask: also return the object-id masks.
+            markers: override the configuration's marker mode (``never``: the same frame with
+                no marker drawn; identical to the captured frame away from the markers).
+        """
         ms = self._frames
         if ms is None or not 0 <= i < self.config.frames:
             raise IndexError(f"frame {i} out of range 0..{self.config.frames - 1}")
+        mode = check_marker_mode(self.config.markers if markers is None else markers)
+        rng = self.frame_rng(i)
         prims = self.scene.build(ms, i)
         T_vicon_tip = ms.T_vicon_tip[i]
         markers_v = self.scene.markers_vicon(T_vicon_tip)
@@ -224,20 +244,19 @@ class SequenceSimulator:
         ):
             T_cv = se3_inverse(T_vc)
             pc = prims.transformed(T_cv)
-            img, mask = rend.render(
-                pc, T_vc, self.env, self.lighting, self.rng_render, with_mask=with_mask
+            out = rend.render_full(
+                pc, T_vc, self.env, self.lighting, rng, with_mask=with_mask, markers=mode
             )
-            out_img.append(img)
-            out_mask.append(mask)
+            out_img.append(out.image)
+            out_mask.append(out.mask)
             mk = se3_apply(T_cv, markers_v)
             uv, ok = cam.project(mk)
-            vis = (
-                ok
-                & cam.in_image(uv)
-                & ~occluded(pc, mk, np.full(len(mk), MARKER_RADIUS_M), skip_obj=OBJ_MARKER)
-            )
+            frac = np.where(ok & cam.in_image(uv), out.markers.visible_fraction, 0.0)
+            vis = frac * out.markers.area_px >= VISIBLE_AREA_PX
             puv, pok = cam.project(se3_apply(T_cv, palm_v[None]))
-            cams.append((np.nan_to_num(uv, nan=-1.0), vis, bool(pok[0] and cam.in_image(puv)[0])))
+            cams.append(
+                (np.nan_to_num(uv, nan=-1.0), vis, bool(pok[0] and cam.in_image(puv)[0]), frac)
+            )
         T_vicon_cam0 = self.T_vicon_cams(ms.T_vicon_head[i])[0]
         t_v = int(self.clock.vicon_from_cam([int(self.frame_ns[i])])[0])
         st = {s: state_at(s, np.array([t_v]), self.events)[0] for s in ("headset", "controller")}
@@ -254,8 +273,10 @@ class SequenceSimulator:
                 {
                     "uv0": [round(float(a), 3) for a in cams[0][0][m]],
                     "visible0": bool(cams[0][1][m]),
+                    "visible_fraction0": round(float(cams[0][3][m]), 3),
                     "uv1": [round(float(a), 3) for a in cams[1][0][m]],
                     "visible1": bool(cams[1][1][m]),
+                    "visible_fraction1": round(float(cams[1][3][m]), 3),
                 }
                 for m in range(len(markers_v))
             ],
@@ -263,6 +284,7 @@ class SequenceSimulator:
             "hand_in_view1": cams[1][2],
             "left_hand_raised": round(float(ms.left_raised[i]), 3),
             "lighting": self.lighting.name,
+            "markers_mode": mode,
         }
         return FrameResult(out_img[0], out_img[1], out_mask[0], out_mask[1], truth)
 
@@ -343,6 +365,7 @@ class SequenceSimulator:
                 "fps": FPS,
                 "simulated": True,
                 "imu_rate_hz": IMU_RATE_HZ,
+                "markers": c.markers,
             },
             "controller": self.controller.metadata(),
             "handeye_target": {
@@ -353,8 +376,8 @@ class SequenceSimulator:
             "truth": truth,
         }
 
-    def _calibration_messages(self) -> Iterator[tuple[int, int, Callable[[Any], None]]]:
-        """(log time, order, write(writer)) of the calibration captures."""
+    def _calibration_streams(self) -> list[Iterator[tuple[int, int, Callable[[Any], None]]]]:
+        """The calibration captures, one iterator per stream, each sorted by (log time, order)."""
         he0 = self.handeye_start_ns
         dur = int(self.handeye.duration_s * 1e9)
         ticks, T, _ = self._vicon_stream(
@@ -366,15 +389,17 @@ class SequenceSimulator:
             self._calib_noise["headset"],
             None,
         )
-        for k in range(len(ticks)):
-            yield int(ticks[k]), 1, _pose("/calib/handeye/vicon/headset", int(ticks[k]), T[k])
-        for v, s in enumerate(self.handeye.image_s):
-            ts = he0 + int(round(s * 1e9))
-            yield ts, 0, _image(self, v, ts)
+        handeye_poses = (
+            (int(ticks[k]), 1, _pose("/calib/handeye/vicon/headset", int(ticks[k]), T[k]))
+            for k in range(len(ticks))
+        )
+        image_ns = [he0 + int(round(s * 1e9)) for s in self.handeye.image_s]
+        order = sorted(range(len(image_ns)), key=image_ns.__getitem__)
+        handeye_images = ((image_ns[v], 0, _image(self, v, image_ns[v])) for v in order)
         tp0 = self.tip_start_ns
         tdur = int(self.tip_capture.duration_s * 1e9)
         tip_fn = self.tip_capture.T_vicon_tip
-        ticks, Tc, _ = self._vicon_stream(
+        ticks_c, Tc, _ = self._vicon_stream(
             "controller",
             tp0,
             tp0 + tdur,
@@ -386,22 +411,25 @@ class SequenceSimulator:
         _, Tt, _ = self._vicon_stream(
             "controller", tp0, tp0 + tdur, tip_fn, tp0, self._calib_noise["tip"], None
         )
-        for k in range(len(ticks)):
-            yield int(ticks[k]), 2, _pose("/calib/tip/vicon/controller", int(ticks[k]), Tc[k])
-            yield int(ticks[k]), 3, _pose("/calib/tip/vicon/tip", int(ticks[k]), Tt[k])
 
-    def _sequence_messages(self) -> Iterator[tuple[int, int, Callable[[Any], None]]]:
-        """(log time, order, write(writer)) of the Vicon and IMU streams of the sequence."""
+        def tip_poses() -> Iterator[tuple[int, int, Callable[[Any], None]]]:
+            for k in range(len(ticks_c)):
+                tk = int(ticks_c[k])
+                yield tk, 2, _pose("/calib/tip/vicon/controller", tk, Tc[k])
+                yield tk, 3, _pose("/calib/tip/vicon/tip", tk, Tt[k])
+
+        return [handeye_poses, handeye_images, tip_poses()]
+
+    def _sequence_streams(self) -> list[Iterator[tuple[int, int, Callable[[Any], None]]]]:
+        """The Vicon and IMU streams of the sequence, one iterator per stream, each sorted by
+        (log time, order): `write` merges them so the file holds them in log-time order."""
         if not self.config.frames:
-            return
+            return []
         a = int(self.frame_ns[0]) - 200_000_000
         b = int(self.frame_ns[-1]) + 200_000_000
-        for order, (subject, fn, topic) in enumerate(
-            (
-                ("headset", self._head_T, "/vicon/headset"),
-                ("controller", self._cb_T, "/vicon/controller"),
-            )
-        ):
+        streams = []
+
+        def vicon(order: int, subject: str, fn: Any, topic: str) -> Iterator[Any]:
             ticks, T, tracked = self._vicon_stream(
                 subject, a, b, fn, self.t0_ns, self._noise[subject], self.events
             )
@@ -419,19 +447,19 @@ class SequenceSimulator:
                     prev = tracked[k]
                 if tracked[k]:
                     yield tk, 12 + order, _pose(topic, tk, T[k])
+
+        for order, (subject, fn, topic) in enumerate(
+            (
+                ("headset", self._head_T, "/vicon/headset"),
+                ("controller", self._cb_T, "/vicon/controller"),
+            )
+        ):
+            streams.append(vicon(order, subject, fn, topic))
         period = int(round(1e9 / IMU_RATE_HZ))
         t_imu = np.arange(a, b, period, dtype=np.int64)
         t_s = (t_imu - self.t0_ns) / 1e9
-        for order, (subject, fn, topic) in enumerate(
-            (
-                (
-                    "headset",
-                    lambda t: self.motion.evaluate(t).T_vicon_head @ self.T_head_cam0,
-                    "/imu/headset",
-                ),
-                ("controller", lambda t: self.motion.evaluate(t).T_vicon_tip, "/imu/controller"),
-            )
-        ):
+
+        def imu(order: int, subject: str, fn: Any, topic: str) -> Iterator[Any]:
             gyro, accel, _, _ = self._imu[subject].sample(t_s, fn)
             for k in range(len(t_imu)):
                 yield (
@@ -447,19 +475,41 @@ class SequenceSimulator:
                     ),
                 )
 
+        for order, (subject, fn, topic) in enumerate(
+            (
+                (
+                    "headset",
+                    lambda t: self.motion.evaluate(t).T_vicon_head @ self.T_head_cam0,
+                    "/imu/headset",
+                ),
+                ("controller", lambda t: self.motion.evaluate(t).T_vicon_tip, "/imu/controller"),
+            )
+        ):
+            streams.append(imu(order, subject, fn, topic))
+        return streams
+
     # ------------------------------------------------------------------------------------------
 
     def write(
-        self, path: str | Path, *, progress: Callable[[int], None] | None = None
+        self,
+        path: str | Path,
+        *,
+        progress: Callable[[int], None] | None = None,
+        keep_partial: bool = True,
+        clean_stale: bool = False,
     ) -> SynthSummary:
         """Writes the capture to ``path`` (a raw file, or a calibration file).
 
         Args:
-            path: output ``.mcap``; its folder must exist.
+            path: output ``.mcap``; its folder must exist. Written under a temporary name
+                beside it and renamed when complete (`SequenceWriter`).
             progress: called with the number of frames done after each frame.
+            keep_partial, clean_stale: as `SequenceWriter`'s (the CLI: False, True: an
+                interrupted run leaves ``path`` as it was).
 
         Raises:
-            InputError: the path cannot be written.
+            InputError: the path cannot be written (a folder, read-only, no folder).
+            OutputError: the file system failed (disk full...).
         """
         from inspector.recording import SequenceWriter
 
@@ -481,15 +531,19 @@ class SequenceSimulator:
                 sequence_id=self.sequence_id,
                 flush_interval_s=math.inf,
                 created_utc=created,
+                keep_partial=keep_partial,
+                clean_stale=clean_stale,
             )
         except OSError as exc:
             raise InputError(f"cannot write: {exc.strerror or exc}", path=path) from None
         states = {k: 0 for k in STATE_RANK}
         visible = 0
         with writer:
-            streams = [self._calibration_messages()]
+            # Every stream is its own sorted iterator: merged, the file holds them in log-time
+            # order, so a file cut anywhere keeps each stream up to about a second before the cut.
+            streams = self._calibration_streams()
             if not c.calibration_only:
-                streams.append(self._sequence_messages())
+                streams += self._sequence_streams()
             pending = heapq.merge(*streams, key=lambda m: (m[0], m[1]))
             nxt = next(pending, None)
             frames = 0 if c.calibration_only else c.frames

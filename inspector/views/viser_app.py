@@ -21,20 +21,19 @@ from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-import viser
 
-from inspector.errors import InputError
 from inspector.geometry.conventions import viser_from_T
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import q_wxyz_from_R, se3_apply
 
 from .draw import DrawLayers, draw_camera
 from .inputs import FrameInput, PredictionSource, SequenceInfo
-from .net import check_port_free
 from .overlays import cube_edge_indices
+from .safe_text import escape, escape_cell
 from .scene import FrameScene, build_frame_scene, predicted_tip
 from .style import ERROR_COLOR, GT_STYLE, prediction_style
 from .summary import ErrorSummary
+from .web_guard import serve_viser
 
 if TYPE_CHECKING:
     from .audit_viser import AuditLayerData
@@ -96,10 +95,10 @@ class ViserApp:
         port: HTTP port; the app refuses to start (InputError) when it is taken rather than
             silently moving to another port.
         fps: playback rate.
-        audit: an integrated-gradients audit of this sequence (``inspector audit``), shown as
-            the "Integrated gradients" panel: heatmap over both GUI images, marker share over
-            time, flagged frames (``audit_viser.AuditViserPanel``); None for none.
-        audit_threshold: marker share above which a frame is flagged.
+        audit: a marker audit of this sequence (``inspector audit``), shown as the "Marker
+            audit" panel: the verdict, the markers' effect against its null over time, the
+            heatmap over both GUI images, the images with the markers painted out, frames
+            worth a look (``audit_viser.AuditViserPanel``); None for none.
 
     Raises:
         InputError: the port is in use.
@@ -113,9 +112,7 @@ class ViserApp:
         port: int = 8080,
         fps: float = 30.0,
         audit: AuditLayerData | None = None,
-        audit_threshold: float = 3.0,
     ) -> None:
-        check_port_free(host, port, what="--port")
         self.source = source
         self.rig = source.rig
         #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
@@ -123,15 +120,12 @@ class ViserApp:
         self.sources: Sequence[PredictionSource] = list(source.sources)
         self.styles = [prediction_style(i, s.name) for i, s in enumerate(self.sources)]
         self.num_frames = source.num_frames
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
-        if port and self.server.get_port() != port:
-            got = self.server.get_port()
-            self.server.stop()
-            raise InputError(
-                f"port {port} on {host} is in use (viser would use {got})", field="port"
-            )
+        # Bound before viser starts (a taken port is an InputError, never another port); every
+        # request's Host and every websocket's Origin are checked (web_guard).
+        self.served = serve_viser(host, port, title="hmd-inspector serve")
+        self.server = self.served.server
         self.host = host
-        self.port = self.server.get_port()
+        self.port = self.served.port
         self.fps = fps
         self.current = -1
         self.last_scene: FrameScene | None = None
@@ -147,11 +141,9 @@ class ViserApp:
         if audit is not None:
             from .audit_viser import AuditViserPanel
 
-            self.audit_panel = AuditViserPanel(
-                self.server, audit, threshold=audit_threshold, on_jump=self.jump
-            )
+            self.audit_panel = AuditViserPanel(self.server, audit, on_jump=self.jump)
             p = self.audit_panel
-            for h in (p.g_show, p.g_target, p.g_opacity):
+            for h in (p.g_show, p.g_target, p.g_opacity, p.g_painted, p.g_null):
                 h.on_update(lambda _: self.request(self.current, force=True))
         self._trajectories = self._compute_trajectories()
         self._draw_trajectories()
@@ -293,8 +285,8 @@ class ViserApp:
     def _build_gui(self) -> None:
         gui = self.server.gui
         info = self.source.info()
-        gui.configure_theme(control_width="large")
-        gui.add_markdown(f"**{info.path}** — {info.num_frames} frames")
+        gui.configure_theme(control_width="large", show_share_button=False)
+        gui.add_markdown(f"**{escape(info.path)}** — {info.num_frames} frames")
         with gui.add_folder("Timeline"):
             self.g_slider = gui.add_slider(
                 "frame", min=0, max=max(self.num_frames - 1, 0), step=1, initial_value=0
@@ -338,11 +330,12 @@ class ViserApp:
             h.on_update(lambda _: self.request(self.current, force=True))
 
     def _sequence_markdown(self, info: SequenceInfo) -> str:
-        lines = [f"- sequence id: `{info.sequence_id}`"]
+        # Everything here but the camera numbers comes from the files: escaped (safe_text).
+        lines = [f"- sequence id: {escape(info.sequence_id)}"]
         for k, v in info.session.items():
-            lines.append(f"- {k}: {v}")
+            lines.append(f"- {escape(k)}: {escape(v)}")
         for s in self.sources:
-            lines.append(f"- predictions: **{s.name}** ({s.variant})")
+            lines.append(f"- predictions: **{escape(s.name)}** ({escape(s.variant)})")
         cam = self.rig.cam0
         lines.append(
             f"- cam0: {cam.model}, fx {cam.fx:.1f}, cx {cam.cx:.1f}, cy {cam.cy:.1f}, "
@@ -352,7 +345,7 @@ class ViserApp:
         return "\n".join(lines)
 
     def _summary_markdown(self) -> str:
-        return self.summary.markdown()
+        return self.summary.markdown(cell=escape_cell)
 
     # ------------------------------------------------------------------------------------
     # Playback
@@ -441,9 +434,14 @@ class ViserApp:
         frame = self.source.frame(i)
         scene = build_frame_scene(frame, self.rig, self.sources, corners_tip=self.corners_tip)
         layers = self._layers()
+        raw = list(frame.images)
+        if self.audit_panel is not None:  # the "markers painted out" toggle, before overlays
+            raw = [
+                self.audit_panel.source_image(c, frame.index, im) if im is not None else None
+                for c, im in enumerate(raw)
+            ]
         images = [
-            draw_camera(frame.images[c], scene, c, layers) if frame.images[c] is not None else None
-            for c in (0, 1)
+            draw_camera(raw[c], scene, c, layers) if raw[c] is not None else None for c in (0, 1)
         ]
         if self.audit_panel is not None:
             images = [
@@ -509,12 +507,12 @@ class ViserApp:
     def _frame_markdown(self, scene: FrameScene) -> str:
         lines = [
             f"**frame {scene.index} / {self.num_frames - 1}** — t = "
-            f"{scene.timestamp_ns / 1e9:.3f} s — label: `{scene.state}`"
+            f"{scene.timestamp_ns / 1e9:.3f} s — label: {escape(scene.state)}"
         ]
         for p in scene.predictions:
             m = p.metrics
             lines.append(
-                f"- {p.source.name}: score {m.score:.2f}, uv err {m.uv_err_px[0]:.1f} px, "
+                f"- {escape(p.source.name)}: score {m.score:.2f}, uv err {m.uv_err_px[0]:.1f} px, "
                 f"3D error {m.error_3d_mm:.1f} mm, yaw / pitch / roll error "
                 f"{' / '.join(f'{v:.2f}' for v in m.ypr_err_rad)} rad, "
                 f"stereo dz {m.stereo_disagreement_mm:.1f} mm"
@@ -537,7 +535,7 @@ class ViserApp:
             self._cond.notify_all()
         self._worker.join(timeout=5)
         self._player.join(timeout=5)
-        self.server.stop()
+        self.served.stop()
 
     def __enter__(self) -> ViserApp:
         return self
