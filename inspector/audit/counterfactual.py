@@ -145,8 +145,9 @@ def readouts(
                 z0 = zc
         xyz = None
         if z0 is not None and uvs and cam0_full is not None:
-            pt, ok = unproject_uvz(cam0_full, np.asarray(uvs[0]), np.asarray(z0))
-            if bool(ok):
+            # The raw readout's change is measured, valid or not by the lifting rule.
+            pt, _valid = unproject_uvz(cam0_full, np.asarray(uvs[0]), np.asarray(z0))
+            if np.all(np.isfinite(pt)):
                 xyz = tuple(float(v) * 1000.0 for v in pt)
         res.append(
             Readout(
