@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from inspector.errors import InputError, ModelError
+from inspector.recording.records import FrameLabel
 
 from .frames import TARGET_FIELDS, FrameSet, SequenceInfo
 from .targets import frame_targets
@@ -150,7 +151,8 @@ def load_sequence(
         users: when given, a sequence of another user yields no frame (images not decoded).
 
     Raises:
-        ModelError: the recording holds no ``/labels`` (not labelled), or a label is malformed.
+        ModelError: the recording holds no ``/labels`` (not labelled).
+        RecordingError: a label is malformed or not finite (``SequenceReader.labels``).
     """
     from inspector.recording.reader import SequenceReader
 
@@ -178,13 +180,11 @@ def load_sequence(
         except (TypeError, ValueError):
             user = -1
         seq_id = reader.sequence_id
-        R_cam1_cam0 = rig.T_cam1_cam0[:3, :3]
+        T_cam1_cam0 = rig.T_cam1_cam0
         ts_frames = reader.timestamps_ns
         if seen_frames is not None:
             seen_frames[seq_id] = {int(t) for t in ts_frames}
-        labels: dict[int, dict[str, Any]] = {}
-        for _ts, lab in reader.json_messages(LABELS_TOPIC):
-            labels[int(lab.get("frame_index", -1))] = lab
+        labels: dict[int, FrameLabel] = {lab.frame_index: lab for lab in reader.labels()}
         exclude = exclude or {}
         rows: dict[str, list[Any]] = {
             k: [] for k in ("images", *TARGET_FIELDS, "frame_index", "timestamp_ns")
@@ -195,7 +195,7 @@ def load_sequence(
             if lab is None:
                 continue
             ts = int(ts_frames[i])
-            if not lab.get("kept", False) and not keep_unkept:
+            if not lab.kept and not keep_unkept:
                 continue
             key = (seq_id, ts)
             if key in exclude:
@@ -206,13 +206,13 @@ def load_sequence(
                 t = frame_targets(
                     lab,
                     scale=scale,
-                    R_cam1_cam0=R_cam1_cam0,
+                    T_cam1_cam0=T_cam1_cam0,
                     num_keypoints=num_keypoints,
                     input_size=input_size,
                 )
-            except (KeyError, ValueError, TypeError) as exc:
+            except ValueError as exc:
                 raise ModelError(
-                    f"malformed label: {exc!r}", path=path, topic=LABELS_TOPIC, frame=i
+                    f"malformed label: {exc}", path=path, topic=LABELS_TOPIC, frame=i
                 ) from None
             fr = reader.frame(i)
             rows["images"].append(
@@ -232,8 +232,10 @@ def load_sequence(
         "box_xyxy": np.zeros((0, 2, 4)),
         "tip_uv": np.zeros((0, 2, 2)),
         "tip_z": np.zeros((0, 2)),
+        "tip_range": np.zeros((0, 2)),
         "q_xyzw": np.zeros((0, 2, 4)),
         "ypr": np.zeros((0, 2, 3)),
+        "ypr_ray": np.zeros((0, 2, 3)),
         "keypoints_uvz": np.zeros((0, 2, k, 3)),
         "T_cam0_tip": np.zeros((0, 4, 4)),
         "frame_index": np.zeros(0, np.int64),

@@ -8,7 +8,7 @@ import torch
 from torch import Tensor
 
 from .coders import BoxCoder, FieldCoder
-from .ops import nms
+from .ops import box_iou, nms
 from .ssd import SSDAFOutput
 
 __all__ = ["Detections", "PostProcessor"]
@@ -47,7 +47,14 @@ class PostProcessor:
         score_thresh: detections below are dropped (0 keeps all).
         topk_candidates: best anchors considered before NMS.
         nms_thresh: IoU above which NMS suppresses a lower-scoring box.
-        detections_per_img: detections kept after NMS (the top-k of the prediction files).
+        detections_per_img: detections kept after NMS by default (the top-k of the prediction
+            files); a call's ``top_k`` overrides it for that call only (the post-processor is
+            shared, never changed by its callers).
+        vote_iou: when > 0, the continuous position fields of each kept detection (the
+            components' ``vote_fields``: tips, depths, ranges) are the score-weighted mean over
+            the candidates whose box overlaps its box by at least this IoU (box voting, Gidaris
+            and Komodakis 2015): neighbouring default boxes see the same hand and their errors
+            partly cancel. Boxes, scores and the other fields stay the top detection's.
     """
 
     def __init__(
@@ -60,6 +67,7 @@ class PostProcessor:
         topk_candidates: int = 100,
         nms_thresh: float = 0.45,
         detections_per_img: int = 5,
+        vote_iou: float = 0.0,
     ) -> None:
         self.box_coder = box_coder
         self.field_coder = field_coder
@@ -68,10 +76,22 @@ class PostProcessor:
         self.topk_candidates = topk_candidates
         self.nms_thresh = nms_thresh
         self.detections_per_img = detections_per_img
+        self.vote_iou = vote_iou
 
     @torch.no_grad()
-    def __call__(self, outputs: SSDAFOutput, anchors: Tensor) -> list[Detections]:
-        """Detections for each image of the batch (B lists)."""
+    def __call__(
+        self, outputs: SSDAFOutput, anchors: Tensor, *, top_k: int | None = None
+    ) -> list[Detections]:
+        """Detections for each image of the batch (B lists).
+
+        Args:
+            outputs: raw head outputs of B images.
+            anchors: (A, 4) cxcywh default boxes.
+            top_k: detections kept per image (default ``detections_per_img``).
+        """
+        keep_n = self.detections_per_img if top_k is None else int(top_k)
+        if keep_n < 1:
+            raise ValueError(f"top_k must be at least 1, got {keep_n}")
         h, w = self.image_size
         scores_all = torch.sigmoid(outputs.cls_logits[..., 0])
         result = []
@@ -86,8 +106,33 @@ class PostProcessor:
             # The image spans [-0.5, W - 0.5] in pixel-centre coordinates, as the labels' boxes.
             boxes[:, 0::2] = boxes[:, 0::2].clamp(-0.5, w - 0.5)
             boxes[:, 1::2] = boxes[:, 1::2].clamp(-0.5, h - 0.5)
-            kept = nms(boxes, top_scores, self.nms_thresh)[: self.detections_per_img]
-            idx = idx[kept]
-            fields = self.field_coder.decode(outputs.field_regression[i, idx], anchors[idx])
-            result.append(Detections(boxes[kept], top_scores[kept], idx, fields))
+            kept = nms(boxes, top_scores, self.nms_thresh, max_keep=keep_n)
+            fields = self.field_coder.decode(
+                outputs.field_regression[i, idx[kept]], anchors[idx[kept]]
+            )
+            if self.vote_iou > 0.0 and len(kept):
+                self._vote(
+                    fields, outputs.field_regression[i, idx], anchors[idx], boxes, kept, top_scores
+                )
+            result.append(Detections(boxes[kept], top_scores[kept], idx[kept], fields))
         return result
+
+    def _vote(
+        self,
+        fields: dict[str, Tensor],
+        rel: Tensor,
+        anchors: Tensor,
+        boxes: Tensor,
+        kept: Tensor,
+        scores: Tensor,
+    ) -> None:
+        """Replaces the vote fields of the kept detections by their neighbours' weighted mean."""
+        names = self.field_coder.vote_fields()
+        if not names:
+            return
+        cand = self.field_coder.decode(rel, anchors)
+        w = (box_iou(boxes[kept], boxes) >= self.vote_iou).to(scores.dtype) * scores[None]
+        w = w / w.sum(dim=1, keepdim=True).clamp(min=1e-12)
+        for name in names:
+            v = cand[name]
+            fields[name] = torch.einsum("kc,c...->k...", w.to(v.dtype), v)

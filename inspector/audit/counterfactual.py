@@ -116,8 +116,7 @@ def readouts(
     Returns:
         B readouts.
     """
-    from model.inference import unproject_uvz
-    from model.targets import scale_uv
+    from inspector.geometry.lift import scale_pixels, unproject_uvz
 
     from .targets import select_matched_anchor
 
@@ -141,12 +140,13 @@ def readouts(
                 uv_in, zc = kp[0, :2], float(kp[0, 2])
             else:
                 continue
-            uvs.append(tuple(float(v) for v in scale_uv(uv_in, scale)))
+            uvs.append(tuple(float(v) for v in scale_pixels(uv_in, scale)))
             if c == 0:
                 z0 = zc
         xyz = None
         if z0 is not None and uvs and cam0_full is not None:
-            pt = unproject_uvz(cam0_full, np.asarray(uvs[0]), np.asarray(z0))
+            # The raw readout's change is measured, valid or not by the lifting rule.
+            pt, _valid = unproject_uvz(cam0_full, np.asarray(uvs[0]), np.asarray(z0))
             if np.all(np.isfinite(pt)):
                 xyz = (float(pt[0]) * 1e3, float(pt[1]) * 1e3, float(pt[2]) * 1e3)
         res.append(

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from inspector.geometry.lift import scale_pixels
 from inspector.recording.records import FrameLabel
 
 from .adaptive import adaptive_integrated_gradients
@@ -46,9 +47,7 @@ def scale_uv(uv: np.ndarray, from_size: tuple[int, int], to_size: tuple[int, int
         uv: (..., 2) pixels of an image of ``from_size`` = (width, height).
         to_size: (width, height) of the target image (same aspect ratio).
     """
-    from model.targets import scale_uv as _scale
-
-    return _scale(uv, to_size[0] / from_size[0])
+    return scale_pixels(uv, [to_size[0] / from_size[0], to_size[1] / from_size[1]])
 
 
 def compute_shares(
@@ -198,8 +197,6 @@ def audit_frame(
         cam0_full: cam0 at the recording's size.
         settings: :class:`AuditSettings`.
     """
-    from model.targets import scale_uv as _scale
-
     model = parts.model
     cams = (0, 1) if parts.stereo else (0,)
     h_in, w_in = parts.config.image_size
@@ -220,7 +217,9 @@ def audit_frame(
     cl = label.cam(0)
     label_box = None
     if cl is not None and cl.box_xyxy is not None and cl.box_valid:
-        label_box = list(_scale(np.asarray(cl.box_xyxy).reshape(2, 2), 1.0 / scale).reshape(4))
+        label_box = list(
+            scale_pixels(np.asarray(cl.box_xyxy).reshape(2, 2), 1.0 / scale).reshape(4)
+        )
     anchor, score, matched = select_matched_anchor(out.cls_logits[0], boxes, label_box)
     box = [float(v) for v in model.anchors[anchor]]
     rng = np.random.default_rng([int(settings.seed), int(frame_index)])

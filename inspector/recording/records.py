@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from inspector.errors import RecordingError
+from inspector.geometry.lift import LIFT_FLAGS
 
 __all__ = [
     "TRACK_MODES",
@@ -449,6 +450,9 @@ class FrameLabel:
 
 # -- /pred/frame ------------------------------------------------------------------------------
 
+#: ``tip_flag`` values: the lifting rule's flags ("" = valid).
+TIP_FLAGS = LIFT_FLAGS
+
 #: Per-camera decoded fields of a detection, by name prefix (``tip_uv0``, ``tip_z1``, ...).
 _PER_CAM_SHAPES: dict[str, tuple[int, ...]] = {
     "tip_uv": (2,),
@@ -485,6 +489,10 @@ class Detection:
         ypr: camera index -> (3,) float64 decoded yaw, pitch, roll (Euler variant), rad.
         other_fields: the variant's other decoded fields (``bin``, ``yaw_bin``, ...), as stored.
         tip_cam0_xyz: (3,) float64 lifted tip in cam0, metres, or None.
+        tip_flag: "" when the lifted tip passed the model's lifting rule
+            (``inspector.geometry.lift``), else why not (``non_finite``, ``outside_fov``,
+            ``behind_camera``, ``too_far``: the tip is not to be trusted, a miss); None when the
+            record does not say (older files, variants without a 3D tip).
         q_cam0_tip_xyzw: (4,) float64 lifted orientation of the tip in cam0, or None.
         ypr_cam0_tip: (3,) float64 its yaw, pitch, roll, rad, or None.
         tip_cov_cam0: (3, 3) float64 covariance of ``tip_cam0_xyz``, m², or None (tracks only,
@@ -504,6 +512,7 @@ class Detection:
     ypr: Mapping[int, FloatArray] = field(default_factory=dict)
     other_fields: Mapping[str, Any] = field(default_factory=dict)
     tip_cam0_xyz: FloatArray | None = None
+    tip_flag: str | None = None
     q_cam0_tip_xyzw: FloatArray | None = None
     ypr_cam0_tip: FloatArray | None = None
     tip_cov_cam0: FloatArray | None = None
@@ -537,6 +546,11 @@ class Detection:
                     value, _PER_CAM_SHAPES[split[0]], where, nullable_items=False
                 )
         anchor = d.get("anchor_index")
+        flag = d.get("tip_flag")
+        if flag is not None and flag not in TIP_FLAGS:
+            raise RecordFieldError(
+                f"{prefix}.tip_flag", f"expected null or one of {TIP_FLAGS}, got {_show(flag)}"
+            )
         return cls(
             score=score,
             box_xyxy=_optional_array(d.get("box_xyxy"), (4,), f"{prefix}.box_xyxy"),
@@ -549,6 +563,7 @@ class Detection:
             ypr=_frozen(per_cam["ypr"]),
             other_fields=_frozen(other),
             tip_cam0_xyz=_optional_array(d.get("tip_cam0_xyz"), (3,), f"{prefix}.tip_cam0_xyz"),
+            tip_flag=flag,
             q_cam0_tip_xyzw=_optional_array(
                 d.get("q_cam0_tip_xyzw"), (4,), f"{prefix}.q_cam0_tip_xyzw"
             ),
@@ -582,6 +597,7 @@ class Detection:
             "anchor_xyxy": None if self.anchor_xyxy is None else _json_floats(self.anchor_xyxy),
             "fields": self.fields_json(),
             "tip_cam0_xyz": None if self.tip_cam0_xyz is None else _json_floats(self.tip_cam0_xyz),
+            "tip_flag": self.tip_flag,
             "q_cam0_tip_xyzw": (
                 None if self.q_cam0_tip_xyzw is None else _json_floats(self.q_cam0_tip_xyzw)
             ),
@@ -592,6 +608,8 @@ class Detection:
             out["tip_cov_cam0"] = _json_floats(self.tip_cov_cam0)
         if self.rot_cov_cam0 is not None:
             out["rot_cov_cam0"] = _json_floats(self.rot_cov_cam0)
+        if self.tip_flag is None:  # absent = null (files written before the field existed)
+            del out["tip_flag"]
         return out
 
 
@@ -752,8 +770,9 @@ class PredictionFrame:
         for c in (0, 1):
             rec[f"tip_uv{c}"] = top["fields"].get(f"tip_uv{c}") if top else None
             rec[f"tip_z{c}"] = top["fields"].get(f"tip_z{c}") if top else None
-        for key in ("tip_cam0_xyz", "q_cam0_tip_xyzw", "ypr_cam0_tip"):
-            rec[key] = top[key] if top else None
+        for key in ("tip_cam0_xyz", "tip_flag", "q_cam0_tip_xyzw", "ypr_cam0_tip"):
+            if key != "tip_flag" or (top and "tip_flag" in top):
+                rec[key] = top[key] if top else None
         rec["detections"] = dets
         if self.track is not None:
             rec["track"] = self.track.to_json()

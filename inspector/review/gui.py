@@ -237,7 +237,7 @@ def item_markdown(item: Item) -> str:
         f"**Item {item.id}** · sequence {escape(item.sequence_id)} · frames "
         f"{item.frame_start}–{item.frame_end} ({item.num_frames})\n\n"
         f"**Reason:** {reasons} (primary: {escape(item.primary_rule)}) · "
-        f"**error:** {err} · priority {item.priority:.2f}{need}"
+        f"**3D error (distance):** {err} · priority {item.priority:.2f}{need}"
         + (" · **disputed**" if item.disputed else "")
     )
 

@@ -97,7 +97,8 @@ def candidates_of(pred: PredictionFrame) -> tuple[Candidate, ...]:
     """The detections of a frame that carry a 3D tip, as measurements (best first)."""
     out = []
     for k, d in enumerate(pred.detections):
-        if d.tip_cam0_xyz is None or not np.all(np.isfinite(d.tip_cam0_xyz)):
+        # A tip the model's lifting rule flagged (tip_flag) is a miss, not a measurement.
+        if d.tip_flag or d.tip_cam0_xyz is None or not np.all(np.isfinite(d.tip_cam0_xyz)):
             continue
         R = None
         if d.q_cam0_tip_xyzw is not None and np.all(np.isfinite(d.q_cam0_tip_xyzw)):
