@@ -133,7 +133,7 @@ def check_output(
     target: PathLike,
     *,
     inputs: Iterable[PathLike | None] = (),
-    parents: bool = False,
+    parents: bool = True,
     probe: bool = True,
 ) -> Path:
     """Checks that ``target`` may be written as a file, before any work is done.
@@ -142,8 +142,8 @@ def check_output(
         target: the output file.
         inputs: the command's input files (or folders: every file in them) that the output must
             not be, compared by inode.
-        parents: create missing parent folders (for outputs users expect to be created, such
-            as a run folder); otherwise a missing folder is an error.
+        parents: create missing parent folders, as ``mkdir -p`` (the default: ``inspector synth
+            data/raw/x.mcap`` makes ``data/raw``); with False a missing folder is an error.
         probe: also create (and remove) an empty temporary beside the target, which catches
             what permission bits do not tell (``/proc``, a read-only or full file system).
 
@@ -152,7 +152,7 @@ def check_output(
 
     Raises:
         InputError: the target is a folder, not a regular file, read-only, one of the inputs,
-            or its folder is missing (without ``parents``), not a folder or not writable.
+            or its folder is missing (with ``parents=False``), not a folder or not writable.
         OutputError: the probe cannot create a file there.
     """
     path = _resolve_target(target)
@@ -210,7 +210,7 @@ def check_outputs(
     targets: Iterable[PathLike | None],
     *,
     inputs: Iterable[PathLike | None] = (),
-    parents: bool = False,
+    parents: bool = True,
 ) -> list[Path]:
     """`check_output` for several outputs, which must also differ from each other."""
     inputs = list(inputs)
@@ -421,7 +421,7 @@ class AtomicOutput:
         target: the output file.
         inputs: input files (or folders) the output must not be (by inode); checked now and
             again at commit.
-        parents: create missing parent folders.
+        parents: create missing parent folders (the default).
         clean_stale: first remove temporaries of ``target`` left by dead processes.
 
     Attributes:
@@ -441,7 +441,7 @@ class AtomicOutput:
         target: PathLike,
         *,
         inputs: Iterable[PathLike | None] = (),
-        parents: bool = False,
+        parents: bool = True,
         clean_stale: bool = True,
     ) -> None:
         self.requested = Path(target)
@@ -543,7 +543,7 @@ def atomic_output(
     target: PathLike,
     *,
     inputs: Iterable[PathLike | None] = (),
-    parents: bool = False,
+    parents: bool = True,
     clean_stale: bool = True,
 ) -> Iterator[Path]:
     """Yields a temporary path beside ``target``; renamed over it when the block succeeds.
@@ -571,14 +571,14 @@ def _write_with(
 
 
 def write_bytes(
-    target: PathLike, data: bytes, *, inputs: Iterable[PathLike | None] = (), parents: bool = False
+    target: PathLike, data: bytes, *, inputs: Iterable[PathLike | None] = (), parents: bool = True
 ) -> Path:
     """Writes ``data`` to ``target`` atomically (see `AtomicOutput`). Returns the path written."""
     return _write_with(target, lambda fh: fh.write(data), "wb", inputs=inputs, parents=parents)
 
 
 def write_text(
-    target: PathLike, text: str, *, inputs: Iterable[PathLike | None] = (), parents: bool = False
+    target: PathLike, text: str, *, inputs: Iterable[PathLike | None] = (), parents: bool = True
 ) -> Path:
     """Writes UTF-8 ``text`` to ``target`` atomically."""
     data = text.encode("utf-8")
@@ -600,7 +600,7 @@ def write_json(
     obj: Any,
     *,
     inputs: Iterable[PathLike | None] = (),
-    parents: bool = False,
+    parents: bool = True,
     indent: int | None = 2,
     default: Callable[[Any], Any] | None = None,
 ) -> Path:

@@ -107,8 +107,9 @@ def test_refuses_unusable_targets(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="is a folder"):
         check_output(tmp_path)
     with pytest.raises(InputError, match="output folder does not exist"):
-        check_output(tmp_path / "missing" / "x.json")
-    check_output(tmp_path / "made" / "deep" / "x.json", parents=True)
+        check_output(tmp_path / "missing" / "x.json", parents=False)
+    assert not (tmp_path / "missing").exists()
+    check_output(tmp_path / "made" / "deep" / "x.json")  # mkdir -p by default
     assert (tmp_path / "made" / "deep").is_dir()
     (tmp_path / "file").write_text("")
     with pytest.raises(InputError, match="output folder does not exist \\(that path is a file\\)"):

@@ -259,6 +259,7 @@ def test_writer_arguments(tmp_path: Path) -> None:
         SequenceWriter(tmp_path / "a.mcap", kind="raw")
     with pytest.raises(InputError, match="image_format 'bmp'"):
         SequenceWriter(tmp_path / "a.mcap", kind="audit", image_format="bmp")
+    (tmp_path / "no").write_text("a file, not a folder")
     with pytest.raises(InputError, match="output folder does not exist"):
         SequenceWriter(tmp_path / "no" / "a.mcap", kind="audit")
     existing = write_sample(tmp_path / "keep.mcap", frames=2)

@@ -93,6 +93,18 @@ def test_bad_arguments_give_one_line_errors(
     assert not out.exists()
 
 
+def test_missing_output_folders_are_created(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The README's `inspector synth data/raw/x.mcap` on a fresh clone: no data/ yet.
+    monkeypatch.chdir(tmp_path)
+    args = ["--frames", "2", *QUICK]
+    assert main(["synth", "data/raw/x.mcap", *args]) == 0
+    with SequenceReader(tmp_path / "data" / "raw" / "x.mcap") as r:
+        assert r.num_frames == 2
+    assert sorted(p.name for p in (tmp_path / "data" / "raw").iterdir()) == ["x.mcap"]
+
+
 def test_unwritable_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     blocker = tmp_path / "file.txt"
     blocker.write_text("not a folder")
