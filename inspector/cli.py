@@ -59,6 +59,24 @@ COMMANDS: list[tuple[str, str, str]] = [
 log = logging.getLogger("inspector")
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help ends with its default, unless it has none worth showing.
+
+    A flag (default False), an option without a default (None) and help that already says its
+    default ("(default: ...)") are left as written.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if (
+            any(action.default is v for v in (None, False, argparse.SUPPRESS))
+            or "(default" in text
+            or not action.option_strings
+        ):
+            return text
+        return super()._get_help_string(action)
+
+
 def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="inspector",
@@ -68,7 +86,9 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module, help_text in COMMANDS:
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        p = sub.add_parser(
+            name, help=help_text, description=help_text, formatter_class=HelpFormatter
+        )
         if name == selected:
             mod = importlib.import_module(f"inspector.commands.{module}")
             mod.configure(name, p)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 from pathlib import Path
 
@@ -56,32 +55,53 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
     from model.variants import VARIANTS
 
     if name == "train":
-        parser.add_argument("--variant", required=True, choices=list(VARIANTS))
+        parser.add_argument(
+            "--variant",
+            required=True,
+            choices=list(VARIANTS),
+            help="the SSD-AF variant to train: " + ", ".join(VARIANTS),
+        )
         _data_args(parser)
         parser.add_argument("--out", type=Path, required=True, help="run folder (checkpoints)")
-        parser.add_argument("--steps", type=int, default=20000)
-        parser.add_argument("--batch-size", type=int, default=16)
-        parser.add_argument("--lr", type=float, default=2e-3)
+        parser.add_argument("--steps", type=int, default=20000, help="optimizer steps in all")
+        parser.add_argument(
+            "--batch-size", type=int, default=16, help="image pairs per optimizer step"
+        )
+        parser.add_argument("--lr", type=float, default=2e-3, help="peak learning rate")
         parser.add_argument(
             "--test-users",
             default=None,
             help="comma-separated users held out (default: the --holdout highest-numbered)",
         )
-        parser.add_argument("--holdout", type=int, default=2)
+        parser.add_argument(
+            "--holdout",
+            type=int,
+            default=2,
+            help="without --test-users: hold out this many highest-numbered users",
+        )
         parser.add_argument(
             "--val-users", default=None, help="training users set aside for validation (best.pt)"
         )
         parser.add_argument(
             "--no-resume", action="store_true", help="start over even if OUT/last.pt exists"
         )
-        parser.add_argument("--no-augment", action="store_true")
+        parser.add_argument(
+            "--no-augment",
+            action="store_true",
+            help="no photometric augmentation (random contrast and brightness)",
+        )
         parser.add_argument(
             "--cam0-only",
             action="store_true",
             help="mono variants: do not also train on cam1's images",
         )
         parser.add_argument("--init", type=Path, default=None, help="start from a checkpoint")
-        parser.add_argument("--checkpoint-every", type=int, default=250)
+        parser.add_argument(
+            "--checkpoint-every",
+            type=int,
+            default=250,
+            help="write OUT/step_NNNNNN.pt and OUT/last.pt every N steps",
+        )
         parser.add_argument(
             "--max-minutes",
             type=float,
@@ -95,17 +115,29 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             metavar="RRD",
             help="also log the losses as Rerun scalars to this .rrd",
         )
-        parser.add_argument("--seed", type=int, default=0)
+        parser.add_argument(
+            "--seed", type=int, default=0, help="seeds the batch sampling and the augmentation"
+        )
         parser.set_defaults(func=_train)
     elif name == "eval":
-        parser.add_argument("--ckpt", type=Path, default=DEFAULT_CKPT)
+        parser.add_argument(
+            "--ckpt",
+            type=Path,
+            default=DEFAULT_CKPT,
+            help="checkpoint (default: the bundled model/weights/ssdaf-stereo3d.pt)",
+        )
         _data_args(parser)
         parser.add_argument(
             "--users",
             default=None,
             help="users to evaluate (default: the checkpoint's held-out users)",
         )
-        parser.add_argument("--runtime", choices=["torch", "onnx"], default="torch")
+        parser.add_argument(
+            "--runtime",
+            choices=["torch", "onnx"],
+            default="torch",
+            help="run the network in torch or through onnxruntime",
+        )
         parser.add_argument(
             "--triangulate",
             action="store_true",
@@ -115,7 +147,12 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.set_defaults(func=_eval)
     elif name == "predict":
         parser.add_argument("recording", type=Path, help="the sequence (.mcap); only read")
-        parser.add_argument("--ckpt", type=Path, default=DEFAULT_CKPT)
+        parser.add_argument(
+            "--ckpt",
+            type=Path,
+            default=DEFAULT_CKPT,
+            help="checkpoint (default: the bundled model/weights/ssdaf-stereo3d.pt)",
+        )
         parser.add_argument(
             "-o",
             "--output",
@@ -123,13 +160,29 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             default=None,
             help="predictions file (default: REC.pred-<model>.mcap)",
         )
-        parser.add_argument("--runtime", choices=["torch", "onnx"], default="torch")
-        parser.add_argument("--top-k", type=int, default=5)
-        parser.add_argument("--threads", type=int, default=0)
+        parser.add_argument(
+            "--runtime",
+            choices=["torch", "onnx"],
+            default="torch",
+            help="run the network in torch or through onnxruntime",
+        )
+        parser.add_argument(
+            "--top-k", type=int, default=5, help="detections kept per frame, best scores first"
+        )
+        parser.add_argument(
+            "--threads", type=int, default=0, help="torch threads (0: torch's default)"
+        )
         parser.set_defaults(func=_predict)
     elif name == "export-onnx":
-        parser.add_argument("--ckpt", type=Path, default=DEFAULT_CKPT)
-        parser.add_argument("-o", "--output", type=Path, required=True)
+        parser.add_argument(
+            "--ckpt",
+            type=Path,
+            default=DEFAULT_CKPT,
+            help="checkpoint (default: the bundled model/weights/ssdaf-stereo3d.pt)",
+        )
+        parser.add_argument(
+            "-o", "--output", type=Path, required=True, help="the ONNX file to write"
+        )
         parser.set_defaults(func=_export)
 
 
@@ -273,7 +326,7 @@ def _predict(args: argparse.Namespace) -> int:
             runtime=runtime,
             runtime_name=args.runtime,
             top_k=args.top_k,
-            progress=sys.stderr.isatty(),
+            progress=True,  # a bar on a terminal, else a plain line every 10 s / 10 %
         )
     print(f"wrote {n} frame predictions of {parts.title} to {out}")
     return 0
