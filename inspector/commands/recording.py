@@ -38,6 +38,8 @@ def _info(args: argparse.Namespace) -> int:
     from inspector.recording import format_info, summarize
 
     info = summarize(args.recording)
+    if info.kind == "audit":
+        _refuse_unfinished_audit(args.recording)
     checked = None
     if args.verify:
         from inspector.recording.info import verify
@@ -56,6 +58,23 @@ def _info(args: argparse.Namespace) -> int:
                 "intact (format, size, PNG CRCs)"
             )
     return 0
+
+
+def _refuse_unfinished_audit(path: Path) -> None:
+    """An audit file with no audited frame and no verdict is what an interrupted audit of an
+    older version left at ``-o``: refused, not summarized as if it were an audit."""
+    from inspector.audit.io import META_AUDIT_RESULT, TOPIC_AUDIT_FRAME
+    from inspector.errors import RecordingError
+    from inspector.recording import SequenceReader
+
+    with SequenceReader(path) as rd:
+        if not rd.has_topic(TOPIC_AUDIT_FRAME) and META_AUDIT_RESULT not in rd.metadata:
+            raise RecordingError(
+                "an audit file with no audited frame and no verdict (an interrupted audit): "
+                "run `inspector audit` again",
+                path=path,
+                topic=TOPIC_AUDIT_FRAME,
+            )
 
 
 def _recover(args: argparse.Namespace) -> int:

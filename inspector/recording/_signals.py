@@ -8,9 +8,10 @@ main thread), SIGINT and SIGTERM go through `_handle`:
   write completes, so the MCAP writer's state is never torn.
 - SIGINT is then passed to the previous handler (normally raising KeyboardInterrupt, after which
   the writer's ``with`` block or `atexit` closes the file).
-- SIGTERM (and SIGINT when its previous handler was not a Python callable) first closes every
-  open writer, then is passed to the previous handler; with the default disposition the signal is
-  re-raised so the process still ends "killed by SIGTERM".
+- SIGTERM (and SIGINT when its previous handler was not a Python callable) first ends every
+  open writer (closed valid, or discarded when it keeps no partial file), then is passed to the
+  previous handler; with the default disposition the signal is re-raised so the process still
+  ends "killed by SIGTERM".
 
 When the last writer closes, the previous handlers are restored. SIGKILL cannot be caught: the
 writer limits the loss instead (metadata first, small chunks flushed often; `recover`).
@@ -34,6 +35,8 @@ _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 class _Closable(Protocol):
     def close(self) -> None: ...
+
+    def abort(self) -> None: ...
 
 
 class _State:
@@ -100,11 +103,13 @@ def busy() -> Iterator[None]:
 
 
 def close_all(*, reason: str) -> None:
-    """Closes every open writer (on SIGTERM and at interpreter exit)."""
+    """Ends every open writer (on SIGTERM and at interpreter exit) with its ``abort``: a writer
+    that keeps partial files closes them valid, one that does not (``keep_partial=False``, an
+    output that is whole or absent) removes its temporary and leaves its target as it was."""
     for writer in list(_state.writers):
         try:
-            log.warning("closing %s on %s", writer, reason)
-            writer.close()
+            log.warning("ending %s on %s", writer, reason)
+            writer.abort()
         except Exception:  # a failing close must not stop the others from closing
             log.exception("could not close %s", writer)
 
