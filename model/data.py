@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from inspector.errors import InputError, ModelError
+from inspector.recording.inputs import labelled_recordings, require_labels
 
 from .frames import TARGET_FIELDS, FrameSet, SequenceInfo
 from .targets import frame_targets
@@ -74,20 +75,9 @@ def load_manifest(path: str | Path) -> Manifest:
 def find_recordings(root: str | Path) -> list[Path]:
     """Labelled-recording candidates under a folder (or the file itself), sorted.
 
-    Prediction, track and audit files (``*.pred-*.mcap``, ``*.track-*.mcap``, ``*.audit*.mcap``)
-    are skipped by name.
+    Prediction, track and audit files are skipped (`inspector.recording.inputs`).
     """
-    root = Path(root)
-    if root.is_file():
-        return [root]
-    if not root.is_dir():
-        raise InputError("no such file or folder", path=root)
-    out = []
-    for p in sorted(root.rglob("*.mcap")):
-        if ".pred-" in p.name or ".track-" in p.name or ".audit" in p.name:
-            continue
-        out.append(p)
-    return out
+    return labelled_recordings([root])
 
 
 def resolve_data(
@@ -98,6 +88,10 @@ def resolve_data(
     items = [data] if isinstance(data, str | Path) else list(data)
     recs: list[Path] = []
     man = load_manifest(manifest) if manifest is not None else None
+    named = [Path(item) for item in items if Path(item).suffix != ".json"]
+    if named:
+        # All at once, so a shell glob's prediction files are skipped (and said so once).
+        recs.extend(labelled_recordings(named))
     for item in items:
         p = Path(item)
         if p.suffix == ".json":
@@ -111,8 +105,6 @@ def resolve_data(
                     path=p,
                 )
             recs.extend(man.recordings)
-        else:
-            recs.extend(find_recordings(p))
     if not recs:
         raise InputError(f"no .mcap recordings found in {', '.join(map(str, items))}")
     return recs, man
@@ -156,13 +148,7 @@ def load_sequence(
 
     path = Path(path)
     with SequenceReader(path) as reader:
-        if not reader.has_topic(LABELS_TOPIC):
-            raise ModelError(
-                f"no {LABELS_TOPIC} in this {reader.kind} recording: label it first "
-                "(inspector label)",
-                path=path,
-                topic=LABELS_TOPIC,
-            )
+        require_labels(reader, error=ModelError)
         rig = reader.rig
         w_rec, h_rec = int(rig.cam0.width), int(rig.cam0.height)
         scale = input_size[1] / w_rec
@@ -267,12 +253,10 @@ def load_frames(
     used: set[tuple[str, int]] = set()
     sets = []
     seq_frames: dict[str, set[int]] = {}
-    it: Iterable[Path] = recordings
-    if progress:
-        from tqdm import tqdm
+    from inspector.progress import Progress
 
-        it = tqdm(recordings, desc="load", unit="rec")
-    for p in it:
+    bar = Progress(len(recordings), desc="load", unit="recording", enabled=progress)
+    for p in recordings:
         fs = load_sequence(
             p,
             input_size=input_size,
@@ -283,11 +267,13 @@ def load_frames(
             stride=stride,
         )
         sets.append(fs)
+        bar.update()
         if manifest is not None:
             from inspector.recording.reader import SequenceReader
 
             with SequenceReader(p) as r:
                 seq_frames[r.sequence_id] = {int(t) for t in r.timestamps_ns}
+    bar.close()
     if manifest is not None:
         for sid, ts in exclude:
             if sid not in seq_frames:

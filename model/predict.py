@@ -148,6 +148,9 @@ def predict_recording(
     complete (`SequenceWriter` with ``keep_partial=False``): a kill or an error while an
     existing predictions file is replaced leaves the old one.
 
+    ``progress`` shows the frames done on stderr: tqdm's bar on a terminal, otherwise a plain
+    line every 10 s or 10 % (`inspector.progress.Progress`).
+
     Raises:
         InputError: ``out`` is the source or the checkpoint (by inode: a hard link too).
         RecordingError: the source cannot be read.
@@ -186,11 +189,10 @@ def predict_recording(
                 "anchors": parts.config.anchors.to_dict(),
             }
         }
-        bar = None
-        if progress:
-            from tqdm import tqdm
+        from inspector.progress import Progress
 
-            bar = tqdm(total=reader.num_frames, desc="predict", unit="frame")
+        # A bar on a terminal, plain lines in a log (inspector.progress).
+        bar = Progress(reader.num_frames, desc="predict", unit="frame", enabled=progress)
         with SequenceWriter(
             out,
             kind="predictions",
@@ -224,8 +226,7 @@ def predict_recording(
                         frame_record(parts, d, fr.index, fr.timestamp_ns, cams_input, scale),
                     )
                 n += len(batch)
-                if bar is not None:
-                    bar.update(len(batch))
+                bar.update(len(batch))
                 batch.clear()
 
             for fr in reader.iter_frames():
@@ -233,7 +234,6 @@ def predict_recording(
                 if len(batch) == batch_size:
                     flush()
             flush()
-        if bar is not None:
-            bar.close()
+        bar.close()
     log.info("wrote %d predictions to %s", n, out)
     return n

@@ -21,6 +21,7 @@ from typing import Any
 import torch
 
 from inspector.errors import InputError, RecordingError
+from inspector.recording.inputs import require_labels
 
 from .engine import AuditSettings, audit_frame
 from .fastnet import audit_network
@@ -197,12 +198,7 @@ def _audit(
     h_in, w_in = parts.config.image_size
     t0 = time.perf_counter()
     with SequenceReader(source) as reader:
-        if not reader.has_topic(TOPIC_LABELS):
-            raise RecordingError(
-                f"a {reader.kind} recording without labels: run `inspector label` first",
-                path=source,
-                topic=TOPIC_LABELS,
-            )
+        require_labels(reader)
         has_truth = reader.has_topic(TOPIC_TRUTH)
         rig = reader.rig
         image_size = (int(rig.cam0.width), int(rig.cam0.height))

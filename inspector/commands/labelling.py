@@ -4,7 +4,6 @@ only (logic in inspector.labelling)."""
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 
@@ -42,10 +41,20 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             default=None,
             help="also write the report (and truth errors) as JSON here",
         )
-        parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+        parser.add_argument(
+            "--no-progress",
+            action="store_true",
+            help="no progress (otherwise a bar on a terminal, a line every 10 s in a log)",
+        )
         parser.set_defaults(func=_label)
     elif name == "stats":
-        parser.add_argument("labelled", type=Path, nargs="+", help="labelled sequences (.mcap)")
+        parser.add_argument(
+            "labelled",
+            type=Path,
+            nargs="+",
+            help="labelled sequences (.mcap) or folders of them (prediction, track and audit "
+            "files among them are skipped)",
+        )
         parser.add_argument("--out", type=Path, required=True, help="folder for PNG and JSON")
         parser.add_argument(
             "--rerun",
@@ -71,7 +80,11 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             "(ours), an Aria online_calibration.jsonl or a Quest 3 camera_models.json "
             "(default: whichever of these the directory holds)",
         )
-        parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+        parser.add_argument(
+            "--no-progress",
+            action="store_true",
+            help="no progress (otherwise a bar on a terminal, a line every 10 s in a log)",
+        )
         parser.set_defaults(func=_import)
     elif name == "import-hot3d":
         parser.add_argument(
@@ -112,30 +125,27 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             help="flag frames whose visible fraction of the object in cam0 is at most this as "
             "not_visible (default: %(default)s: only frames where none of it is visible)",
         )
-        parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+        parser.add_argument(
+            "--no-progress",
+            action="store_true",
+            help="no progress (otherwise a bar on a terminal, a line every 10 s in a log)",
+        )
         parser.set_defaults(func=_import_hot3d)
     else:  # pragma: no cover - cli.COMMANDS names only these
         raise ValueError(name)
 
 
-def _bar(total_desc: str, disable: bool):
-    from tqdm import tqdm
+def _bar(desc: str, *, enabled: bool):
+    """A ``progress(done, total)`` callback: a bar on a terminal, plain lines otherwise."""
+    from inspector.progress import Progress
 
-    bar = None
+    bar: Progress | None = None
 
     def update(done: int, total: int) -> None:
         nonlocal bar
         if bar is None:
-            bar = tqdm(
-                total=total,
-                desc=total_desc,
-                unit="frame",
-                disable=disable,
-                file=sys.stderr,
-                leave=False,
-            )
-        bar.n = done
-        bar.refresh()
+            bar = Progress(total, desc=desc, unit="frame", enabled=enabled)
+        bar.to(done)
         if done >= total:
             bar.close()
 
@@ -156,7 +166,7 @@ def _label(args: argparse.Namespace) -> int:
         handeye_path=args.handeye,
         tip_path=args.tip,
         handeye_method=args.handeye_method,
-        progress=_bar("label", args.no_progress or not sys.stderr.isatty()),
+        progress=_bar("label", enabled=not args.no_progress),
     )
     with SequenceReader(args.raw) as reader:
         scores = score_against_truth(reader, report)
@@ -178,13 +188,14 @@ def _stats(args: argparse.Namespace) -> int:
         raise InputError(
             "--out must be a folder (the figures and stats.json go in it)", path=args.out
         )
+    from inspector.recording.inputs import labelled_recordings
+
+    recordings = labelled_recordings(args.labelled)  # a glob's prediction files skipped
     outputs = [*figure_paths(args.out), args.rerun]
-    check_outputs(outputs, inputs=args.labelled, parents=True)  # before any work
+    check_outputs(outputs, inputs=recordings)  # before any work
     readers = []
     try:
-        for p in args.labelled:
-            if not p.is_file():
-                raise InputError("labelled sequence not found", path=p)
+        for p in recordings:
             readers.append(SequenceReader(p))
         stats = accumulate(readers)
     finally:
@@ -215,7 +226,7 @@ def _import(args: argparse.Namespace) -> int:
         args.directory,
         args.output,
         calibration=args.calibration,
-        progress=_bar("import", args.no_progress or not sys.stderr.isatty()),
+        progress=_bar("import", enabled=not args.no_progress),
     )
     print(
         f"{args.directory} -> {args.output}: {report.frames} image pairs, calibration "
@@ -236,7 +247,7 @@ def _import_hot3d(args: argparse.Namespace) -> int:
         models=args.models,
         image_format=args.image_format,
         min_visibility=args.min_visibility,
-        progress=_bar("import-hot3d", args.no_progress or not sys.stderr.isatty()),
+        progress=_bar("import-hot3d", enabled=not args.no_progress),
     )
     c = report.counts
     lo, hi = report.box_m

@@ -51,7 +51,9 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             default=10.0,
             help="queue frames whose 2D labels triangulate this far from the 3D label",
         )
-        parser.add_argument("--batch-size", type=int, default=16)
+        parser.add_argument(
+            "--batch-size", type=int, default=16, help="image pairs per model inference"
+        )
         parser.add_argument(
             "--double-review", action="store_true", help="new items need two agreeing verdicts"
         )
@@ -59,7 +61,9 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.set_defaults(func=_score)
     elif name == "review":
         parser.add_argument("--db", type=Path, required=True, help="review database")
-        parser.add_argument("--port", type=int, default=8080)
+        parser.add_argument(
+            "--port", type=int, default=8080, help="port to serve on (taken: an error)"
+        )
         parser.add_argument(
             "--host",
             default="127.0.0.1",
@@ -113,26 +117,13 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
 
 
 def _expand(paths: list[Path]) -> list[Path]:
-    out: list[Path] = []
-    for p in paths:
-        if p.is_dir():
-            out.extend(
-                q
-                for q in sorted(p.rglob("*.mcap"))
-                if ".pred-" not in q.name and ".track-" not in q.name and ".audit" not in q.name
-            )
-        elif p.is_file():
-            out.append(p)
-        else:
-            raise InputError("no such file or folder", path=p)
-    if not out:
-        raise InputError(f"no .mcap recordings in {', '.join(map(str, paths))}")
-    return out
+    from inspector.recording.inputs import labelled_recordings
+
+    return labelled_recordings(paths)
 
 
 def _score(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
+    from inspector.progress import Progress
     from inspector.review.predictor import CheckpointPredictor
     from inspector.review.rules import RuleConfig
     from inspector.review.scoring import score_recording
@@ -158,9 +149,8 @@ def _score(args: argparse.Namespace) -> int:
         for path in recordings:
             src = RecordingSource(path)
             try:
-                with tqdm(
-                    total=len(src.labels()), desc=path.name, unit="frame", leave=False
-                ) as bar:
+                # Counts the frames predicted (kept, not yet scored): it ends at 100 %.
+                with Progress(None, desc=f"score {path.name}", unit="frame") as bar:
                     s = score_recording(
                         store,
                         src,
@@ -169,6 +159,7 @@ def _score(args: argparse.Namespace) -> int:
                         batch_size=args.batch_size,
                         required_verdicts=2 if args.double_review else 1,
                         progress=bar.update,
+                        on_total=bar.set_total,
                     )
             finally:
                 src.close()

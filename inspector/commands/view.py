@@ -334,7 +334,12 @@ def run_demo(args: argparse.Namespace) -> int:
     from inspector.views.demo import prepare_demo
 
     files = prepare_demo(
-        args.dir, frames=args.frames, simulate=args.simulate, checkpoint=args.ckpt, progress=print
+        args.dir,
+        frames=args.frames,
+        simulate=args.simulate,
+        checkpoint=args.ckpt,
+        progress=print,
+        bars=True,
     )
     view_args = argparse.Namespace(
         recording=files.sequence,

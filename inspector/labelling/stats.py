@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from inspector.errors import RecordingError
 from inspector.geometry.transforms import se3_apply, ypr_from_R
+from inspector.recording.inputs import require_labels
 from inspector.recording.records import FrameLabel
 
 from .cleaning import REASONS
@@ -127,10 +128,7 @@ class DatasetStats:
 
     def add_reader(self, reader, *, use_camera_model: bool = True) -> None:
         """Adds every ``/labels`` record of a labelled ``SequenceReader``."""
-        if not reader.has_topic("/labels"):
-            raise RecordingError(
-                "no /labels: run `inspector label` first", path=reader.path, topic="/labels"
-            )
+        require_labels(reader)
         rig = reader.rig
         if (rig.cam0.width, rig.cam0.height) != (self.width, self.height):
             raise RecordingError(
@@ -267,6 +265,7 @@ def accumulate(readers: Iterable) -> DatasetStats:
     """Statistics of several labelled readers (all of one image size)."""
     stats: DatasetStats | None = None
     for r in readers:
+        require_labels(r)  # before the rig: a predictions file has none
         if stats is None:
             stats = DatasetStats(width=r.rig.cam0.width, height=r.rig.cam0.height)
         stats.add_reader(r)

@@ -260,11 +260,14 @@ def score_recording(
     batch_size: int = 16,
     required_verdicts: int = 1,
     progress: Callable[[int], None] | None = None,
+    on_total: Callable[[int], None] | None = None,
 ) -> ScoreSummary:
     """Predict every kept frame not yet scored by this model, then update the queue.
 
     Args:
         progress: called with the number of frames just predicted (e.g. ``tqdm.update``).
+        on_total: called once, before the first prediction, with the number of frames this
+            run predicts (kept frames not yet scored), the total ``progress`` counts up to.
     """
     if hasattr(predictor, "bind") and getattr(source, "rig", None) is not None:
         predictor.bind(source.rig)  # models that lift pixels to 3D need the recording's rig
@@ -282,6 +285,8 @@ def score_recording(
     pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
     todo = [int(f) for f in arrays.frame_index if int(f) not in done]
     batches = [todo[i : i + batch_size] for i in range(0, len(todo), batch_size)]
+    if on_total is not None:
+        on_total(len(todo))
     # A predictor that splits preprocessing from inference gets it done on the decode thread.
     prepare = getattr(predictor, "preprocess", None)
     infer = getattr(predictor, "infer", None)

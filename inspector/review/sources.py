@@ -17,6 +17,7 @@ from inspector.errors import RecordingError
 from inspector.geometry.rig import StereoRig
 from inspector.labelling.cube import hand_cube_from_metadata
 from inspector.recording import SequenceReader
+from inspector.recording.inputs import require_labels
 from inspector.recording.records import FrameLabel
 
 LABELS_TOPIC = "/labels"
@@ -33,13 +34,11 @@ class RecordingSource:
         self.path = Path(path)
         self.reader = SequenceReader(self.path)
         self.sequence_id: str = self.reader.sequence_id
-        if not self.reader.has_topic(LABELS_TOPIC):
+        try:
+            require_labels(self.reader)
+        except RecordingError:
             self.reader.close()
-            raise RecordingError(
-                "no labels: score a labelled recording (run `inspector label` first)",
-                path=self.path,
-                topic=LABELS_TOPIC,
-            )
+            raise
         self._labels: list[FrameLabel] | None = None
         self._by_frame: dict[int, FrameLabel] | None = None
         self._lock = threading.Lock()

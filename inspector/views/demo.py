@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from inspector.errors import InputError
+from inspector.progress import Progress
 
 __all__ = ["BUNDLED_CHECKPOINT", "SAMPLE", "DemoFiles", "prepare_demo"]
 
@@ -56,6 +57,7 @@ def prepare_demo(
     simulate: bool = False,
     checkpoint: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
+    bars: bool = False,
 ) -> DemoFiles:
     """Makes (or reuses) a labelled sequence and its predictions.
 
@@ -66,6 +68,8 @@ def prepare_demo(
             ``folder`` for the same number of frames).
         checkpoint: model checkpoint (default: the bundled one).
         progress: called with one line per step (the CLI prints them).
+        bars: also show each step's frames on stderr (`inspector.progress.Progress`: a bar
+            on a terminal, plain lines every 10 s / 10 % otherwise).
 
     Raises:
         InputError: ``folder`` is a file, or ``frames`` is not positive.
@@ -90,14 +94,23 @@ def prepare_demo(
             from inspector.synth.sequence import SequenceSimulator, SynthConfig
 
             say(f"simulating {frames} frames ({frames / 30:.1f} s) -> {raw}")
-            tmp = raw.with_name(raw.name + ".partial")
-            SequenceSimulator(SynthConfig(frames=frames, **_DEMO_CONFIG)).write(tmp)
-            tmp.replace(raw)
+            # The writer makes it under a temporary name and renames it when complete.
+            with Progress(frames, desc="simulate", enabled=bars) as bar:
+                SequenceSimulator(SynthConfig(frames=frames, **_DEMO_CONFIG)).write(
+                    raw, keep_partial=False, progress=bar.to
+                )
             made.append("simulated")
         from inspector.labelling.pipeline import label_capture
 
         say(f"labelling -> {seq}")
-        report = label_capture(raw, seq)
+        with Progress(None, desc="label", enabled=bars) as bar:
+
+            def labelled(done: int, total: int) -> None:
+                if bar.total is None:
+                    bar.set_total(total)
+                bar.to(done)
+
+            report = label_capture(raw, seq, progress=labelled)
         say(f"  {report.counts}")
         made.append("labelled")
     pred = None
@@ -109,16 +122,15 @@ def prepare_demo(
 
             say(f"predicting with {ckpt.name} -> {pred}")
             parts, _ = load_parts(ckpt)
-            tmp = pred.with_name(pred.name + ".partial")
             predict_recording(
                 parts,
                 seq,
-                tmp,
+                pred,
                 model_name=ckpt.stem,
                 checkpoint=ckpt,
                 checkpoint_sha256=file_sha256(ckpt),
+                progress=bars,
             )
-            tmp.replace(pred)
             made.append("predicted")
     else:
         say(f"no checkpoint at {ckpt}: viewing the labels without predictions")

@@ -68,7 +68,9 @@ def test_a_manifest_excludes_frames_and_names_absent_ones(recordings, tmp_path):
 
 def test_data_without_labels_is_a_clear_error(recordings):
     d = recordings[0]
-    with pytest.raises(ModelError, match="no /labels in this raw recording: label it first"):
+    with pytest.raises(
+        ModelError, match="a raw capture \\(kind raw\\) has no /labels: run `inspector label`"
+    ):
         load_frames([d / "raw" / "raw.mcap"], input_size=TINY_SIZE)
     (d / "empty").mkdir()
     with pytest.raises(InputError, match="no .mcap recordings"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import pytest
@@ -15,12 +16,22 @@ from .rrd import Rrd
 
 @pytest.mark.slow
 def test_demo_in_a_fresh_folder(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
     monkeypatch.chdir(tmp_path)
+    caplog.set_level(logging.INFO)
     assert main(["demo", "--simulate", "--frames", "8", "--save", "demo.rrd"]) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert "simulating 8 frames" in out and "labelling" in out
+    # No line names a temporary as if it were the output.
+    said = out + captured.err + caplog.text
+    assert ".partial" not in said and ".tmp" not in said
+    hidden = [p.name for p in (tmp_path / "recordings").iterdir() if p.name.startswith(".")]
+    assert hidden == []
     seq = tmp_path / "recordings" / "demo-8f.mcap"
     with SequenceReader(seq) as r:
         assert r.kind == "labelled" and r.num_frames == 8
@@ -42,7 +53,12 @@ def test_demo_uses_the_committed_sample(
 ) -> None:
     monkeypatch.chdir(tmp_path)
     assert main(["demo", "--save", "sample.rrd"]) == 0
-    assert "using the committed sample" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "using the committed sample" in out
+    # Stereo3D predicts no orientation: the summary says so rather than "nan", and names the
+    # pixel grid of the uv errors (the sample's images are 320x240, not the paper's 640x480).
+    assert "not predicted by this variant" in out and "nan" not in out
+    assert "uv errors are in pixels of this recording's 320×240 images" in out
     rrd = Rrd(tmp_path / "sample.rrd")
     with SequenceReader(SAMPLE) as r:
         n = r.num_frames
