@@ -202,6 +202,9 @@ def _f(v: Any, nd: int = 4) -> str:
 def format_tables(res: dict[str, Any]) -> str:
     """The tables as text, in the paper's columns."""
     lines = [f"{res['model']} on {res['frames']} frames ({res['frames_with_box']} with a box)"]
+    if "users" in res:
+        role = f": {res['users_role']}" if res.get("users_role") else ""
+        lines.append(f"every figure below covers users {res['users']}{role}")
     lines.append("detection   paper mAP (precision at t_c=0.0001)   AP (over scores)   TP/FP/TN/FN")
     for t, d in res["detection"].items():
         lines.append(

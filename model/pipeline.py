@@ -127,7 +127,14 @@ def run_training(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     h, w = frames.input_size
-    parts = build(ModelConfig(variant, image_size=(h, w)))
+    import torch
+
+    seed = (config or TrainConfig()).seed
+    with torch.random.fork_rng(devices=[]):
+        # The initial weights follow the seed (a run is repeatable); the caller's global RNG is
+        # left as it was.
+        torch.manual_seed(seed)
+        parts = build(ModelConfig(variant, image_size=(h, w)))
     if init is not None:
         src, _ = load_parts(init)
         if src.config.variant != variant:
@@ -197,16 +204,42 @@ def run_evaluation(
     triangulate: bool = False,
     batch_size: int = 16,
 ) -> dict[str, Any]:
-    """The paper's tables for a checkpoint on ``frames`` (restricted to ``users``)."""
+    """The paper's tables for a checkpoint on ``frames`` (restricted to ``users``).
+
+    Without ``users``, the users the checkpoint's training held out: when none of them is in
+    ``frames`` that is refused, never answered with figures of training users. The result says
+    which users the figures cover (``users``) and what they are (``users_role``).
+
+    Raises:
+        InputError: none of the held-out users (or of ``users``) has frames here.
+    """
     parts, payload = load_parts(ckpt)
-    if users is None:
-        held = (payload.get("extra") or {}).get("test_users") or []
-        present = {int(u) for u in frames.users}
-        users = [u for u in held if u in present] or None
+    held = sorted(int(u) for u in (payload.get("extra") or {}).get("test_users") or [])
+    present = sorted({int(u) for u in frames.users})
+    if users is None and held:
+        users = [u for u in held if u in present]
+        if not users:
+            raise InputError(
+                f"none of the checkpoint's held-out users {held} is in --data (users there: "
+                f"{present}); give their recordings, or name users with --users",
+                path=ckpt,
+            )
+        missing = [u for u in held if u not in present]
+        if missing:
+            log.warning("held-out users %s have no frames in --data: not evaluated", missing)
+        role = "held out in training"
+    elif users is None:
+        log.warning("%s names no held-out users: evaluating every user in --data", ckpt)
+        role = "all users in --data (the checkpoint names no held-out users)"
+    else:
+        trained = [u for u in users if held and u not in held]
+        if trained:
+            log.warning("users %s were not held out in training: not a held-out figure", trained)
+        role = "held out in training" if held and not trained else "chosen with --users"
     if users is not None:
         frames = frames.subset(np.isin(frames.users, np.asarray(users)))
         if len(frames) == 0:
-            raise InputError(f"no frames of users {users} in the data")
+            raise InputError(f"no frames of users {users} in the data (users there: {present})")
     if triangulate:
         d0, _, xyz = triangulate_frames(parts, frames, runtime=runtime, batch_size=batch_size)
         res = evaluate_detections(parts, frames, d0, xyz_override=xyz)
@@ -217,4 +250,5 @@ def run_evaluation(
     res["checkpoint"] = str(ckpt)
     res["checkpoint_sha256"] = file_sha256(ckpt)
     res["users"] = sorted({int(u) for u in frames.users})
+    res["users_role"] = role
     return res

@@ -76,11 +76,32 @@ def test_eval_prints_the_tables_and_writes_json(run, capsys):
     )
     text = capsys.readouterr().out
     assert "paper mAP" in text and "IoU>0.05" in text
+    assert "every figure below covers users [2]: held out in training" in text
     res = json.loads(js.read_text())
     assert res["users"] == [2]  # the checkpoint's held-out user
+    assert res["users_role"] == "held out in training"
     assert res["frames"] == 4 and set(res["detection"]) == {"0.05", "0.25", "0.5"}
     d5 = res["detection"]["0.05"]
     assert d5["tp"] + d5["fp"] + d5["tn"] + d5["fn"] == 4
+
+
+def test_eval_refuses_data_without_the_held_out_users(run, tmp_path, capsys):
+    d, out = run
+    js = tmp_path / "eval.json"
+    training_only = [str(d / "data" / "u0.mcap"), str(d / "data" / "u1.mcap")]
+    argv = ["eval", "--ckpt", str(out / "last.pt"), "--data", *training_only, "--json", str(js)]
+    assert main([*argv, "--threads", "1"]) == 2
+    text = capsys.readouterr().err
+    err = [line for line in text.splitlines() if "error" in line]
+    assert len(err) == 1 and "Traceback" not in text  # after the loading's progress lines
+    assert "none of the checkpoint's held-out users [2] is in --data" in err[0]
+    assert "(users there: [0, 1])" in err[0]
+    assert not js.exists()
+    # Naming training users explicitly works, and the figures say what they are.
+    assert main([*argv, "--threads", "1", "--users", "0"]) == 0
+    text = capsys.readouterr().out
+    assert "every figure below covers users [0]: chosen with --users" in text
+    assert json.loads(js.read_text())["users"] == [0]
 
 
 @pytest.mark.parametrize("runtime", ["torch", "onnx"])
