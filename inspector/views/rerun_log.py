@@ -185,7 +185,7 @@ class SequenceLogger:
         self.styles = [prediction_style(i, s.name) for i, s in enumerate(self.sources)]
         self.samples_per_edge = samples_per_edge
         self.remap: PinholeRemap | None = pinhole_view(rig.cam0) if rectify else None
-        self.summary = ErrorSummary()
+        self.summary = ErrorSummary(image_size=(int(rig.cam0.width), int(rig.cam0.height)))
         self._scalars = _ScalarBuffer(rec)
         self._block = FrameBlock(rec, size=_BLOCK_FRAMES)
         self._image_block = FrameBlock(rec, size=_IMAGE_BLOCK_FRAMES)

@@ -47,6 +47,8 @@ class _SourceSummary:
     xyz: RunningStat = field(default_factory=RunningStat)
     orient: RunningStat = field(default_factory=RunningStat)
     stereo: RunningStat = field(default_factory=RunningStat)
+    #: Whether any frame of the source gave an orientation (2D / 3D / Stereo3D never do).
+    has_orientation: bool = False
 
 
 @dataclass
@@ -54,15 +56,21 @@ class ErrorSummary:
     """Running summary of a sequence: cleaning states and each prediction source's errors.
 
     Errors are counted on kept frames only (the frames a training or test set would hold).
+
+    Attributes:
+        image_size: (width, height) of the recording's images: the pixel grid of the uv
+            errors, which the tables name; None leaves it unnamed.
     """
 
     states: dict[str, int] = field(default_factory=dict)
     sources: dict[str, _SourceSummary] = field(default_factory=dict)
+    image_size: tuple[int, int] | None = None
 
     def add(self, scene: FrameScene) -> None:
         self.states[scene.state] = self.states.get(scene.state, 0) + 1
         for p in scene.predictions:
             s = self.sources.setdefault(p.source.name, _SourceSummary())
+            s.has_orientation |= p.R_cam0_tip is not None
             if scene.state != "kept":
                 continue
             m = p.metrics
@@ -98,8 +106,27 @@ class ErrorSummary:
             ]
             for name, s in self.sources.items():
                 lines.append(
-                    f"| {cell(name)} | {s.frames} | {s.detected} | {s.uv0.mae:.2f} "
-                    f"| {s.uv0.rmse:.2f} | {s.xyz.mae:.1f} | {s.xyz.rmse:.1f} | {s.orient.mae:.1f} "
-                    f"| {s.stereo.mae:.1f} | {s.flagged} |"
+                    f"| {cell(name)} | {s.frames} | {s.detected} | {_num(s.uv0.mae, 2)} "
+                    f"| {_num(s.uv0.rmse, 2)} | {_num(s.xyz.mae, 1)} | {_num(s.xyz.rmse, 1)} "
+                    f"| {_orient(s)} | {_num(s.stereo.mae, 1)} | {s.flagged} |"
                 )
+            if self.image_size is not None:
+                w, h = self.image_size
+                lines += [
+                    "",
+                    f"uv errors are in pixels of this recording's {w}×{h} images "
+                    "(the model's input is rescaled back to them).",
+                ]
         return "\n".join(lines)
+
+
+#: What the orientation cell says for a source that never predicts one.
+NOT_PREDICTED = "not predicted by this variant"
+
+
+def _num(value: float, digits: int) -> str:
+    return f"{value:.{digits}f}" if math.isfinite(value) else "–"
+
+
+def _orient(s: _SourceSummary) -> str:
+    return _num(s.orient.mae, 1) if s.has_orientation else NOT_PREDICTED

@@ -134,7 +134,9 @@ class ViserApp:
         self._cond = threading.Condition()
         self._stopping = False
         self._playing = False
-        self.summary = ErrorSummary()
+        self.summary = ErrorSummary(
+            image_size=(int(self.rig.cam0.width), int(self.rig.cam0.height))
+        )
         self._build_scene()
         self._build_gui()
         self.audit_panel = None
