@@ -21,7 +21,16 @@ from inspector.review.store import ReviewStore
 from inspector.views.style import GT_STYLE
 
 from .recordings import write_audit, write_labelled
-from .ui import FAULTS, build_db, click_and_ack, current_item, drag_range_thumb, text_input
+from .ui import (
+    FAULTS,
+    UI_TIMEOUT_MS,
+    build_db,
+    click_and_ack,
+    current_item,
+    drag_range_thumb,
+    text_input,
+    wait_until,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -95,17 +104,17 @@ def test_review_flow_decisions_are_stored(app: ReviewApp, db: Path, browser) -> 
         "neighbouring frames",
         "integrated gradients (audit)",
     ):
-        page.get_by_text(label, exact=True).wait_for(timeout=10000)
+        page.get_by_text(label, exact=True).wait_for(timeout=UI_TIMEOUT_MS)
     # the legend names both overlays and says the predicted cube borrows the GT orientation
-    page.get_by_text("ground-truth orientation").wait_for(timeout=10000)
-    page.get_by_text(re.compile(r"prediction \(blob-detector\)")).wait_for(timeout=10000)
+    page.get_by_text("ground-truth orientation").wait_for(timeout=UI_TIMEOUT_MS)
+    page.get_by_text(re.compile(r"prediction \(blob-detector\)")).wait_for(timeout=UI_TIMEOUT_MS)
     # the 3D view is aimed at the item: the GT (green) and predicted (orange) cubes are drawn
     assert _scene_pixels(page, GT_STYLE.color) > 50
     assert _scene_pixels(page, render.PRED) > 50
     # a double click judges one item, not that one and the next
     time.sleep(0.35)
     page.get_by_role("button", name="Invalid", exact=True).dblclick()
-    page.get_by_text("Ignored a invalid click").wait_for(timeout=10000)
+    page.get_by_text("Ignored a invalid click").wait_for(timeout=UI_TIMEOUT_MS)
     second = current_item(page)
     assert second != first
     with ReviewStore(db) as s:
@@ -113,7 +122,9 @@ def test_review_flow_decisions_are_stored(app: ReviewApp, db: Path, browser) -> 
         assert (d1.item_id, d1.verdict, d1.reviewer) == (first, "invalid", "alice")
     d2, item2 = click_and_ack(page, "Valid")
     assert item2 == second
-    page.get_by_text(re.compile(r"Reviewed\s*2\s*·\s*remaining\s*1")).wait_for(timeout=10000)
+    page.get_by_text(re.compile(r"Reviewed\s*2\s*·\s*remaining\s*1")).wait_for(
+        timeout=UI_TIMEOUT_MS
+    )
     with ReviewStore(db) as s:
         got = {(d.id, d.item_id, d.verdict, d.reviewer) for d in s.decisions()}
         assert got == {(d1.id, first, "invalid", "alice"), (d2, second, "valid", "alice")}
@@ -127,14 +138,32 @@ def test_invalid_on_part_of_a_stretch(app: ReviewApp, db: Path, browser) -> None
     with ReviewStore(db) as s:
         item = s.item(first)
     assert item.frame_end > item.frame_start  # the planted faults are all stretches
-    page.get_by_text("Invalid frames", exact=True).wait_for(timeout=10000)
-    # Drag the range's upper thumb (viser's multi-slider) one frame down, as a reviewer would.
-    drag_range_thumb(page, 1, -1, item.frame_end - item.frame_start)
+    page.get_by_text("Invalid frames", exact=True).wait_for(timeout=UI_TIMEOUT_MS)
+    (tab,) = app._tabs.values()
+    rng = tab.gui.invalid_range
+    wait_until(lambda: (rng.min, rng.max) == (item.frame_start, item.frame_end), what="the range")
+    expected = (item.frame_start, item.frame_end - 1)
+
+    def taken() -> bool:
+        return tuple(int(round(v)) for v in rng.value) == expected
+
+    # Drag the range's upper thumb (viser's multi-slider) one frame down, as a reviewer would,
+    # and wait for the server to hold the new range before judging. On a loaded machine the
+    # page may still be applying the item's range when the drag lands (the update then resets
+    # it): the drag is made again, up to three times.
+    for _ in range(3):
+        drag_range_thumb(page, 1, -1, item.frame_end - item.frame_start)
+        try:
+            wait_until(taken, timeout_s=20, what=f"the server's range to be {expected}")
+            break
+        except AssertionError:
+            page.mouse.up()
+    assert taken()
     _, decided = click_and_ack(page, "Invalid")
     assert decided == first
     page.get_by_text(
         f"invalid: frames {item.frame_start}–{item.frame_end - 1}, the rest valid"
-    ).wait_for(timeout=10000)
+    ).wait_for(timeout=UI_TIMEOUT_MS)
     with ReviewStore(db) as s:
         (d,) = s.decisions()
         assert (d.item_id, d.verdict) == (first, "invalid")
@@ -152,7 +181,7 @@ def test_undo_and_note(app: ReviewApp, db: Path, browser) -> None:
     with ReviewStore(db) as s:
         assert s.decisions()[0].note == "tip label 5 cm off: re-init glitch"
     page.get_by_role("button", name="Undo last").click()
-    page.get_by_text(f"Undid decision #{d1}").wait_for(timeout=10000)
+    page.get_by_text(f"Undid decision #{d1}").wait_for(timeout=UI_TIMEOUT_MS)
     assert current_item(page) == first  # back on the undone item
     with ReviewStore(db) as s:
         rows = s.decisions(item_id=first)
@@ -165,7 +194,7 @@ def test_undo_and_note(app: ReviewApp, db: Path, browser) -> None:
     text_input(page, "Note").press("Enter")
     time.sleep(0.3)
     page.get_by_role("button", name="Save note to last decision").click()
-    page.get_by_text(f"Saved note on decision #{d2}").wait_for(timeout=10000)
+    page.get_by_text(f"Saved note on decision #{d2}").wait_for(timeout=UI_TIMEOUT_MS)
     with ReviewStore(db) as s:
         standing = s.decisions(item_id=first, standing_only=True)
         assert [(d.id, d.verdict, d.note) for d in standing] == [
@@ -185,11 +214,11 @@ def test_filter_by_error_and_reason(app: ReviewApp, db: Path, browser) -> None:
     page.get_by_label("Max error (mm)").press("Tab")
     time.sleep(0.3)
     page.get_by_role("button", name="Apply filters").click()
-    page.get_by_text("Filters applied.").wait_for(timeout=10000)
+    page.get_by_text("Filters applied.").wait_for(timeout=UI_TIMEOUT_MS)
     assert current_item(page) == lowest.id
     _, decided = click_and_ack(page, "Valid")
     assert decided == lowest.id
-    page.get_by_text("Queue empty").wait_for(timeout=10000)  # nothing else under that error
+    page.get_by_text("Queue empty").wait_for(timeout=UI_TIMEOUT_MS)  # nothing else under that error
     # reason filter: an absent rule empties the queue, a present one finds items again
     page.get_by_label("Max error (mm)").fill("0")
     page.get_by_label("Max error (mm)").press("Tab")
@@ -197,7 +226,7 @@ def test_filter_by_error_and_reason(app: ReviewApp, db: Path, browser) -> None:
     page.get_by_role("option", name="label_jump").click()
     time.sleep(0.3)
     page.get_by_role("button", name="Apply filters").click()
-    page.get_by_text("Filters applied.").wait_for(timeout=10000)
+    page.get_by_text("Filters applied.").wait_for(timeout=UI_TIMEOUT_MS)
     item = current_item(page)
     with ReviewStore(db) as s:
         assert "label_jump" in s.item(item).rules
@@ -213,7 +242,7 @@ def test_two_reviewers_get_different_items_and_conflicts(app: ReviewApp, db: Pat
     assert item_a != item_b  # claims: never the same item to two tabs
     text_input(b, "Reviewer").fill("bob")
     text_input(b, "Reviewer").press("Enter")
-    b.get_by_text("Reviewing as bob").wait_for(timeout=10000)
+    b.get_by_text("Reviewing as bob").wait_for(timeout=UI_TIMEOUT_MS)
     item_b = current_item(b)
     assert item_b != item_a
     # Tab A's lease runs out (its holder looked away; fault injected in the database) and a
@@ -226,7 +255,9 @@ def test_two_reviewers_get_different_items_and_conflicts(app: ReviewApp, db: Pat
         got = other.claim(item_a, "carol", "carol-tab")
         other.decide(got.id, "carol", "valid", token="carol-tab")
     a.get_by_role("button", name="Invalid", exact=True).click()
-    a.get_by_text(re.compile(r"Conflict: item \d+ was already decided")).wait_for(timeout=10000)
+    a.get_by_text(re.compile(r"Conflict: item \d+ was already decided")).wait_for(
+        timeout=UI_TIMEOUT_MS
+    )
     nxt = current_item(a)
     assert nxt not in (item_a, item_b)
     _, decided_b = click_and_ack(b, "Invalid")

@@ -17,6 +17,18 @@ from .recordings import BlobModel
 FAULTS = {4: 0.05, 5: 0.05, 12: 0.08, 20: 0.12, 21: 0.12, 22: 0.12}
 SAVED = re.compile(r"Saved decision #(\d+): item (\d+)")
 ITEM = re.compile(r"Item (\d+) · sequence")
+#: How long a browser test waits for a condition: generous, for a loaded 2-core machine (the
+#: waits end as soon as the condition holds, so a quiet machine pays nothing for it).
+UI_TIMEOUT_MS = 60_000
+
+
+def wait_until(condition, *, timeout_s: float = UI_TIMEOUT_MS / 1000, what: str = "") -> None:
+    """Polls ``condition()`` (server-side state) until it is true; fails after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+        time.sleep(0.05)
 
 
 def build_db(template: Path, dest_dir: Path) -> Path:
@@ -38,13 +50,13 @@ def text_input(page, label: str):
     return page.locator(f"xpath=//*[normalize-space(text())='{label}']/following::input[1]")
 
 
-def current_item(page, timeout_ms: float = 15000) -> int:
+def current_item(page, timeout_ms: float = UI_TIMEOUT_MS) -> int:
     loc = page.get_by_text(ITEM)
     loc.wait_for(timeout=timeout_ms)
     return int(ITEM.search(loc.inner_text()).group(1))
 
 
-def click_and_ack(page, button: str, timeout_ms: float = 15000) -> tuple[int, int]:
+def click_and_ack(page, button: str, timeout_ms: float = UI_TIMEOUT_MS) -> tuple[int, int]:
     """Press a verdict button and wait for the page's acknowledgement; (decision id, item id)."""
     before = page.get_by_text(SAVED).all_inner_texts()
     time.sleep(0.35)  # a reviewer looks before judging (the page ignores double clicks)
@@ -69,6 +81,7 @@ def drag_range_thumb(page, index: int, delta: int, span: int) -> None:
     machine React attaches the drag listeners a moment after the press.
     """
     thumbs = page.locator(".multi-slider-thumb")
+    thumbs.nth(1).wait_for(state="visible", timeout=UI_TIMEOUT_MS)
     a, b = thumbs.nth(0).bounding_box(), thumbs.nth(1).bounding_box()
     step_px = (b["x"] - a["x"]) / span
     box = thumbs.nth(index).bounding_box()
@@ -76,12 +89,12 @@ def drag_range_thumb(page, index: int, delta: int, span: int) -> None:
     x, y = box["x"] + box["width"] / 2 + inward, box["y"] + box["height"] / 2
     page.mouse.move(x, y)
     page.mouse.down()
-    page.locator(".multi-slider-thumb.active").wait_for(timeout=10000)
+    page.locator(".multi-slider-thumb.active").wait_for(timeout=UI_TIMEOUT_MS)
     page.mouse.move(x - inward + delta * step_px, y, steps=8)
     page.mouse.up()
     page.wait_for_function(
         "([i, x0]) => { const t = document.querySelectorAll('.multi-slider-thumb')[i];"
         " return Math.abs(t.getBoundingClientRect().x - x0) > 1; }",
         arg=[index, box["x"]],
-        timeout=10000,
+        timeout=UI_TIMEOUT_MS,
     )
