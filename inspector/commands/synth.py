@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from inspector.errors import InputError
@@ -150,14 +149,13 @@ def _synth(args: argparse.Namespace) -> int:
     cfg.validate()
     sim = SequenceSimulator(cfg)
     total = 0 if cfg.calibration_only else cfg.frames
-    from tqdm import tqdm
+    from inspector.progress import Progress
 
-    with tqdm(
-        total=total, unit="frame", file=sys.stderr, disable=args.no_progress, desc=args.output.name
-    ) as bar:
+    # A bar on a terminal, a plain line every 10 s / 10 % in a log.
+    with Progress(total, desc=args.output.name, enabled=not args.no_progress) as bar:
         summary = sim.write(
             args.output,
-            progress=lambda n: bar.update(n - bar.n),
+            progress=bar.to,
             keep_partial=False,
             clean_stale=True,
         )
@@ -179,8 +177,7 @@ def _check_output(path: Path) -> None:
 
 
 def _dataset(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
+    from inspector.progress import Progress
     from inspector.synth import PATTERNS, VERSIONS, SynthConfig, parse_size
     from inspector.synth.dataset import parse_choice, parse_users, plan, run_dataset
 
@@ -202,11 +199,10 @@ def _dataset(args: argparse.Namespace) -> int:
     )
     template.validate()
     jobs = plan(users, patterns, controllers, template)
-    bar = tqdm(total=len(jobs), unit="file", file=sys.stderr, disable=args.no_progress)
+    bar = Progress(len(jobs), desc=str(args.output_dir), unit="file", enabled=not args.no_progress)
 
     def done(res: dict) -> None:
         bar.update(1)
-        bar.set_postfix_str(f"{res['file']} {res['seconds']:.0f}s")
 
     try:
         report = run_dataset(args.output_dir, jobs, workers=args.workers, on_done=done)

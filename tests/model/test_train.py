@@ -26,9 +26,12 @@ def _tip_error(parts, frames):
     )
 
 
+@pytest.mark.slow
 def test_training_lowers_the_loss_and_moves_the_tip_toward_the_truth(tmp_path):
     frames = tiny_frames(16, seed=1)
-    parts = build(tiny_config("3d"))
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(3)  # the same initial weights on every run and machine
+        parts = build(tiny_config("3d"))
     before_loss = evaluate_loss(parts, frames)["loss"]
     before_tip = _tip_error(parts, frames)
     cfg = TrainConfig(
