@@ -33,6 +33,37 @@ CHROMIUM_ARGS = [
 
 
 @pytest.fixture(scope="session")
+def shared_capture_config():  # noqa: ANN201 - a SynthConfig (imported lazily)
+    """The simulated capture several packages read (`shared_capture`): 84 frames = 2.8 s at
+    320x240, long enough for the guaranteed controller dropout (>= 1.5 s) and gross error
+    (>= 2.5 s); tracing_square with v3 shows markers now and then."""
+    from inspector.synth import SynthConfig
+
+    return SynthConfig(
+        user=4,
+        pattern="tracing_square",
+        controller="v3",
+        frames=84,
+        seed=11,
+        size=(320, 240),
+        lighting="normal",
+        handeye_views=20,
+    )
+
+
+@pytest.fixture(scope="session")
+def shared_capture(tmp_path_factory: pytest.TempPathFactory, shared_capture_config) -> Path:  # noqa: ANN001
+    """One raw capture (`shared_capture_config`), simulated once per session and only read:
+    the simulator's own tests and the importer's round trip share it (about 15 s each under
+    load when each made its own)."""
+    from inspector.synth import SequenceSimulator
+
+    path = tmp_path_factory.mktemp("shared") / "capture.mcap"
+    SequenceSimulator(shared_capture_config).write(path)
+    return path
+
+
+@pytest.fixture(scope="session")
 def browser() -> Iterator:
     """One headless Chromium (Playwright ``Browser``) for the session."""
     api = pytest.importorskip("playwright.sync_api")

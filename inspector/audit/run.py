@@ -248,11 +248,10 @@ def _audit(
             controller_version=str(session.get("controller") or controller.get("version") or ""),
             session=dict(session),
         )
-        bar = None
-        if progress:
-            from tqdm import tqdm
+        from inspector.progress import Progress
 
-            bar = tqdm(total=len(chosen), desc="audit", unit="frame")
+        # A bar on a terminal, plain lines every 10 s / 10 % in a log.
+        bar = Progress(len(chosen), desc="audit", unit="frame", enabled=progress)
         records: list[AuditFrame] = []
         attributed = evaluations = 0
         incomplete: list[tuple[int, str]] = []
@@ -326,12 +325,10 @@ def _audit(
                     if not t.completeness.ok:
                         incomplete.append((i, t.name))
                 write_frame_audit(writer, res)
-                if bar is not None:
-                    bar.update(1)
+                bar.update(1)
             verdict = recording_verdict(records)
             writer.add_metadata(META_AUDIT_RESULT, verdict.to_json())
-        if bar is not None:
-            bar.close()
+        bar.close()
     if incomplete:
         frames_off = sorted({f for f, _ in incomplete})
         log.warning(

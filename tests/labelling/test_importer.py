@@ -13,26 +13,14 @@ from inspector.errors import InputError
 from inspector.labelling.importer import export_directory, import_directory
 from inspector.labelling.pipeline import label_capture
 from inspector.recording.reader import SequenceReader
-from inspector.synth import SequenceSimulator, SynthConfig
-
-# 84 frames (2.8 s) holds the simulator's guaranteed controller dropout and gross error.
-CONFIG = SynthConfig(
-    user=4,
-    pattern="tracing_square",
-    controller="v3",
-    frames=84,
-    seed=11,
-    size=(320, 240),
-    lighting="normal",
-    handeye_views=8,
-)
 
 
 @pytest.fixture(scope="module")
-def roundtrip(tmp_path_factory):
+def roundtrip(tmp_path_factory, shared_capture):
+    # The session's shared simulated capture (84 frames, 320x240: the simulator's guaranteed
+    # controller dropout and gross error), only read.
     d = tmp_path_factory.mktemp("import")
-    raw = d / "sim.mcap"
-    SequenceSimulator(CONFIG).write(raw)
+    raw = shared_capture
     with SequenceReader(raw) as r:
         export_directory(r, d / "capture")
     imported = d / "imported.mcap"
@@ -57,7 +45,7 @@ def test_export_layout(roundtrip):
     ):
         assert (d / name).is_file(), name
     assert len(list((d / "cam0").glob("*.png"))) == 84 == len(list((d / "cam1").glob("*.png")))
-    assert len(list((d / "handeye" / "cam0").glob("*.png"))) == 8
+    assert len(list((d / "handeye" / "cam0").glob("*.png"))) == 20
     assert "tracked" in (d / "vicon_controller.csv").read_text().splitlines()[0]
 
 

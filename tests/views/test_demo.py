@@ -27,6 +27,11 @@ def test_demo_in_a_fresh_folder(
     captured = capsys.readouterr()
     out = captured.out
     assert "simulating 8 frames" in out and "labelling" in out
+    # Each stage's progress, as plain lines (stderr is not a terminal here).
+    for stage in ("simulate", "label"):
+        assert f"{stage}: 8/8 frames (100 %) in" in captured.err, stage
+    if BUNDLED_CHECKPOINT.is_file():
+        assert "predict: 8/8 frames (100 %) in" in captured.err
     # No line names a temporary as if it were the output.
     said = out + captured.err + caplog.text
     assert ".partial" not in said and ".tmp" not in said
