@@ -30,6 +30,7 @@ class Progress:
         enabled: False shows nothing (``--no-progress``).
         every_s: seconds between plain lines at most.
         every_pct: percent of the total between plain lines at most.
+        initial: units already done (a resumed run); the rate counts from here.
         clock: seconds, monotonic (tests pass their own).
     """
 
@@ -43,12 +44,13 @@ class Progress:
         enabled: bool = True,
         every_s: float = 10.0,
         every_pct: float = 10.0,
+        initial: int = 0,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.total = total
         self.desc = desc
         self.unit = unit
-        self.n = 0
+        self.n = self._initial = int(initial)
         self._stream = stream if stream is not None else sys.stderr
         self._enabled = enabled
         self._every_s = float(every_s)
@@ -56,14 +58,22 @@ class Progress:
         self._clock = clock
         self._t0 = clock()
         self._last_t = self._t0
-        self._last_pct = 0.0
+        self._last_pct = 100.0 * self.n / total if total else 0.0
         self._closed = False
         self._bar: Any = None
+        self._note = ""
         tty = enabled and bool(getattr(self._stream, "isatty", lambda: False)())
         if tty:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, desc=desc, unit=unit, file=self._stream, leave=False)
+            self._bar = tqdm(
+                total=total,
+                initial=self.n,
+                desc=desc,
+                unit=unit,
+                file=self._stream,
+                leave=False,
+            )
 
     @property
     def plain(self) -> bool:
@@ -83,10 +93,13 @@ class Progress:
             self._bar.total = self.total
             self._bar.refresh()
 
-    def update(self, n: int = 1) -> None:
-        """Counts ``n`` more units done."""
+    def update(self, n: int = 1, *, note: str = "") -> None:
+        """Counts ``n`` more units done; ``note`` ("loss 0.412") ends the next line shown."""
         self.n += int(n)
+        self._note = note or self._note
         if self._bar is not None:
+            if note:
+                self._bar.set_postfix_str(note, refresh=False)
             self._bar.update(n)
         elif self.plain:
             now = self._clock()
@@ -106,7 +119,7 @@ class Progress:
 
     def _line(self, now: float) -> None:
         elapsed = now - self._t0
-        rate = self.n / elapsed if elapsed > 0 else 0.0
+        rate = (self.n - self._initial) / elapsed if elapsed > 0 else 0.0
         text = f"{self.desc}: {self.n}"
         if self.total:
             text += f"/{self.total} {self.unit}s ({100 * self.n / self.total:.0f} %)"
@@ -115,6 +128,8 @@ class Progress:
         text += f", {rate:.1f} {self.unit}s/s"
         if self.total and rate > 0:
             text += f", {(self.total - self.n) / rate:.0f} s left"
+        if self._note:
+            text += f", {self._note}"
         self._write(text)
 
     def _write(self, text: str) -> None:
@@ -127,8 +142,9 @@ class Progress:
         self._closed = True
         if self._bar is not None:
             self._bar.close()
-        elif self.plain and complete and self.n > 0:
+        elif self.plain and complete and self.n > self._initial:
             elapsed = self._clock() - self._t0
             total = f"/{self.total}" if self.total else ""
             pct = f" ({100 * self.n / self.total:.0f} %)" if self.total else ""
-            self._write(f"{self.desc}: {self.n}{total} {self.unit}s{pct} in {elapsed:.1f} s")
+            note = f", {self._note}" if self._note else ""
+            self._write(f"{self.desc}: {self.n}{total} {self.unit}s{pct} in {elapsed:.1f} s{note}")

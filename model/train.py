@@ -158,7 +158,7 @@ def train(
         val_frames: frames for the validation loss at each checkpoint.
         resume: continue from ``out_dir/last.pt`` when it exists.
         on_scalars: called with (step, {"loss", "bbox", "cls", "fields", "lr", ...}).
-        progress: show a tqdm progress bar.
+        progress: show progress on stderr (`inspector.progress.Progress`).
         extra: stored in checkpoints (data description, held-out users...).
         max_wall_s: stop (after a checkpoint) when this much time has passed.
 
@@ -210,11 +210,12 @@ def train(
             "train_config": asdict(cfg),
         }
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    from inspector.progress import Progress
 
-        bar = tqdm(total=cfg.steps, initial=step, desc=f"train {parts.title}", unit="step")
+    # A bar on a terminal, plain lines every 10 s / 10 % in a log (with the latest loss).
+    bar = Progress(
+        cfg.steps, desc=f"train {parts.title}", unit="step", enabled=progress, initial=step
+    )
     t_start = time.perf_counter()
     data_s = 0.0
     steps_done = 0
@@ -240,9 +241,7 @@ def train(
         for k, v in zip(("loss", "bbox", "cls", "fields"), lo[:4], strict=True):
             run[k] += float(v.detach())
         run["n"] += 1
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(loss=f"{float(lo.total.detach()):.3f}")
+        bar.update(1, note=f"loss {float(lo.total.detach()):.3f}")
         if step % cfg.log_every == 0 or step == cfg.steps:
             n = max(1, run["n"])
             scalars = {k: run[k] / n for k in ("loss", "bbox", "cls", "fields")}
@@ -266,8 +265,7 @@ def train(
         if out_of_time:
             log.info("stopping at step %d: max_wall_s reached", step)
             break
-    if bar is not None:
-        bar.close()
+    bar.close()
     wall = time.perf_counter() - t_start
     return TrainResult(
         step=step,

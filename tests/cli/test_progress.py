@@ -52,6 +52,17 @@ def test_plain_lines_every_n_seconds_with_a_total_given_late() -> None:
     assert lines[-1] == "score: 1000/1000 frames (100 %) in 100.0 s"
 
 
+def test_a_resumed_count_and_a_note() -> None:
+    out, clock = io.StringIO(), Clock()
+    with Progress(100, desc="train", unit="step", stream=out, initial=50, clock=clock) as bar:
+        for _ in range(50):
+            clock.t += 1.0
+            bar.update(note="loss 0.500")
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "train: 60/100 steps (60 %), 1.0 steps/s, 40 s left, loss 0.500"
+    assert lines[-1] == "train: 100/100 steps (100 %) in 50.0 s, loss 0.500"
+
+
 def test_disabled_and_interrupted_show_nothing_more() -> None:
     out = io.StringIO()
     with Progress(10, desc="x", stream=out, enabled=False) as bar:
