@@ -18,6 +18,7 @@ from inspector.recording import SequenceReader
 QUICK = ["--size", "320x240", "--handeye-views", "3", "--no-progress"]
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_bytes(tmp_path: Path) -> None:
     args = ["--user", "2", "--pattern", "circles", "--controller", "v2", "--frames", "4", *QUICK]
     for name, seed in (("a", "5"), ("b", "5")):
@@ -93,6 +94,7 @@ def test_bad_arguments_give_one_line_errors(
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_missing_output_folders_are_created(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -156,6 +158,7 @@ def _dataset_cmd(folder: Path) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_dataset_resumes_after_sigkill(tmp_path: Path) -> None:
     folder = tmp_path / "ds"
     names = {f"u01_{p}_v1.mcap" for p in ("rest", "circles", "figure_eight")}

@@ -53,6 +53,7 @@ def test_demo_in_a_fresh_folder(
 
 
 @pytest.mark.skipif(not SAMPLE.is_file(), reason="the committed sample is not there yet")
+@pytest.mark.slow
 def test_demo_uses_the_committed_sample(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
