@@ -70,18 +70,30 @@ sys.exit(0 if p.startswith('$work/clone/') else 'not the clone: ' + p)"
 
 block=$(extract "<!-- bench/newcomer.sh runs the next code block verbatim -->")
 echo "== the README's workflow block ($(grep -c . <<<"$block") lines)"
+# CPU seconds (user + system) of each line too, where /usr/bin/time exists: on a machine shared
+# with other jobs the wall time says more about the load than about the commands.
+timer=()
+[[ -x /usr/bin/time ]] && timer=(/usr/bin/time -f "%U %S" -o "$work/cpu")
 n=0
+cpu_total=0
 while IFS= read -r line; do
   [[ -z $line ]] && continue
   n=$((n + 1))
   echo "-- [$n] $line"
   t0=$(date +%s.%N)
-  if ! bash -euo pipefail -c "$line" >"$work/step$n.log" 2>&1; then
+  if ! "${timer[@]}" bash -euo pipefail -c "$line" >"$work/step$n.log" 2>&1; then
     tail -20 "$work/step$n.log"
     echo "FAILED at README workflow line $n: $line" >&2
     exit 1
   fi
-  printf '   ok in %.1f s\n' "$(echo "$(date +%s.%N) - $t0" | bc)"
+  wall=$(echo "$(date +%s.%N) - $t0" | bc)
+  if [[ ${#timer[@]} -gt 0 ]]; then
+    cpu=$(awk '{print $1 + $2}' "$work/cpu")
+    cpu_total=$(echo "$cpu_total + $cpu" | bc)
+    printf '   ok in %.1f s wall, %.1f s CPU\n' "$wall" "$cpu"
+  else
+    printf '   ok in %.1f s wall\n' "$wall"
+  fi
 done <<<"$block"
 
 echo "== what the workflow left"
@@ -95,5 +107,5 @@ check 'test -s runs/u3.rrd && test -s data/audit/u3.audit-stereo3d.mcap'
 check 'python -c "import sqlite3,sys; n=sqlite3.connect(\"review.sqlite\").execute(\"select count(*) from items\").fetchone()[0]; print(\"   review items:\", n); sys.exit(n == 0)"'
 check 'test -s data/cleaned/manifest.json && test -s runs/stereo3d-clean/last.pt'
 check 'test -z "$(git status --porcelain)"'
-printf '== passed: %d README lines in %.0f s (clone to last check)\n' "$n" \
-  "$(echo "$(date +%s.%N) - $t_start" | bc)"
+printf '== passed: %d README lines in %.0f s wall (clone to last check), %.0f s CPU in the lines\n' \
+  "$n" "$(echo "$(date +%s.%N) - $t_start" | bc)" "$cpu_total"
