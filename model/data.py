@@ -10,9 +10,10 @@ scaled with them; recordings already at the input size are used as is.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -245,6 +246,50 @@ def load_sequence(
     return FrameSet(**arrays, seq_index=np.zeros(n, np.int64), sequences=[info])
 
 
+@dataclass(frozen=True)
+class LoadedSequence:
+    """What loading one recording yields (:func:`load_one`).
+
+    Attributes:
+        frames: its usable frames.
+        used_exclusions: the manifest's (sequence_id, timestamp_ns) that matched a frame.
+        frame_times_ns: every frame timestamp of the recording, by sequence id.
+    """
+
+    frames: FrameSet
+    used_exclusions: frozenset[tuple[str, int]]
+    frame_times_ns: dict[str, set[int]]
+
+
+def load_one(
+    path: str | Path,
+    *,
+    input_size: tuple[int, int] = (240, 320),
+    exclude: dict[tuple[str, int], str] | None = None,
+    num_keypoints: int = 4,
+    keep_unkept: bool = False,
+    stride: int = 1,
+) -> LoadedSequence:
+    """:func:`load_sequence` with what it found returned, not filled in (a task's result)."""
+    used: set[tuple[str, int]] = set()
+    seen: dict[str, set[int]] = {}
+    fs = load_sequence(
+        path,
+        input_size=input_size,
+        exclude=exclude,
+        num_keypoints=num_keypoints,
+        keep_unkept=keep_unkept,
+        used_exclusions=used,
+        seen_frames=seen,
+        stride=stride,
+    )
+    return LoadedSequence(fs, frozenset(used), seen)
+
+
+#: ``map_sequences(load, recordings)``: ``load`` applied to each recording, results in order.
+SequenceMap = Callable[[Callable[[Path], LoadedSequence], list[Path]], Iterable[LoadedSequence]]
+
+
 def load_frames(
     recordings: list[Path],
     *,
@@ -255,8 +300,13 @@ def load_frames(
     stride: int = 1,
     progress: bool = False,
     users: list[int] | None = None,
+    map_sequences: SequenceMap | None = None,
 ) -> FrameSet:
     """Every usable frame of the recordings.
+
+    Args:
+        map_sequences: runs the per-recording loading (``inspector.cluster`` runs it as Ray
+            tasks); default: one recording after the other here.
 
     Raises:
         ModelError: a recording has no labels, or no usable frame is left.
@@ -267,27 +317,27 @@ def load_frames(
     used: set[tuple[str, int]] = set()
     sets = []
     seq_frames: dict[str, set[int]] = {}
-    it: Iterable[Path] = recordings
-    if progress:
-        from tqdm import tqdm
+    load = functools.partial(
+        load_one,
+        input_size=input_size,
+        exclude=exclude,
+        num_keypoints=num_keypoints,
+        keep_unkept=keep_unkept,
+        stride=stride,
+    )
+    if map_sequences is None:
+        it: Iterable[Path] = recordings
+        if progress:
+            from tqdm import tqdm
 
-        it = tqdm(recordings, desc="load", unit="rec")
-    for p in it:
-        fs = load_sequence(
-            p,
-            input_size=input_size,
-            exclude=exclude,
-            num_keypoints=num_keypoints,
-            keep_unkept=keep_unkept,
-            used_exclusions=used,
-            stride=stride,
-        )
-        sets.append(fs)
-        if manifest is not None:
-            from inspector.recording.reader import SequenceReader
-
-            with SequenceReader(p) as r:
-                seq_frames[r.sequence_id] = {int(t) for t in r.timestamps_ns}
+            it = tqdm(recordings, desc="load", unit="rec")
+        loaded: Iterable[LoadedSequence] = (load(p) for p in it)
+    else:
+        loaded = map_sequences(load, list(recordings))
+    for got in loaded:
+        sets.append(got.frames)
+        used |= got.used_exclusions
+        seq_frames.update(got.frame_times_ns)
     if manifest is not None:
         for sid, ts in exclude:
             if sid not in seq_frames:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,13 +19,14 @@ from inspector.errors import InputError, ModelError
 from inspector.outputs import atomic_output, check_output, same_file, write_json
 
 from .checkpoint import file_sha256, load_parts
-from .data import load_frames, resolve_data
+from .data import SequenceMap, load_frames, resolve_data
 from .evaluate import evaluate_detections
 from .frames import FrameSet
 from .inference import run_frames
+from .postprocess import Detections
 from .train import ScalarCallback, TrainConfig, TrainResult, train
 from .triangulation import triangulate_frames
-from .variants import ModelConfig, build
+from .variants import ModelConfig, SSDAFParts, build
 
 __all__ = [
     "choose_test_users",
@@ -45,8 +47,11 @@ def prepare_frames(
     stride: int = 1,
     cache: str | Path | None = None,
     progress: bool = False,
+    map_sequences: SequenceMap | None = None,
 ) -> FrameSet:
     """Loads the labelled frames (or the ``.npz`` cache, written on first use).
+
+    ``map_sequences``: runs the per-recording loading elsewhere (``model.data.load_frames``).
 
     Raises:
         InputError: the cache is one of the data files (by inode), or not a frame cache.
@@ -74,7 +79,12 @@ def prepare_frames(
         check_output(cache, inputs=[*data, manifest])  # before the decoding work
     recs, man = resolve_data(data, manifest=manifest)
     frames = load_frames(
-        recs, manifest=man, input_size=input_size, stride=stride, progress=progress
+        recs,
+        manifest=man,
+        input_size=input_size,
+        stride=stride,
+        progress=progress,
+        map_sequences=map_sequences,
     )
     if cache is not None:
         with atomic_output(cache, inputs=[*data, manifest]) as tmp, open(tmp, "wb") as fh:
@@ -196,8 +206,14 @@ def run_evaluation(
     runtime=None,  # noqa: ANN001
     triangulate: bool = False,
     batch_size: int = 16,
+    detect: Callable[[SSDAFParts, FrameSet, int], list[Detections]] | None = None,
 ) -> dict[str, Any]:
-    """The paper's tables for a checkpoint on ``frames`` (restricted to ``users``)."""
+    """The paper's tables for a checkpoint on ``frames`` (restricted to ``users``).
+
+    Args:
+        detect: ``detect(parts, frames, batch_size)`` -> one ``Detections`` per frame, instead
+            of ``run_frames`` here (``inspector.cluster``'s actor pool; torch runtime only).
+    """
     parts, payload = load_parts(ckpt)
     if users is None:
         held = (payload.get("extra") or {}).get("test_users") or []
@@ -208,11 +224,18 @@ def run_evaluation(
         if len(frames) == 0:
             raise InputError(f"no frames of users {users} in the data")
     if triangulate:
+        if detect is not None:
+            raise InputError("--triangulate runs on this machine only; drop --ray")
         d0, _, xyz = triangulate_frames(parts, frames, runtime=runtime, batch_size=batch_size)
         res = evaluate_detections(parts, frames, d0, xyz_override=xyz)
         res["model"] = f"{parts.title} x2 + triangulation"
     else:
-        dets = run_frames(parts, frames, runtime=runtime, batch_size=batch_size)
+        if detect is not None:
+            if runtime is not None:
+                raise InputError("--ray runs the torch runtime only; drop --runtime onnx")
+            dets = detect(parts, frames, batch_size)
+        else:
+            dets = run_frames(parts, frames, runtime=runtime, batch_size=batch_size)
         res = evaluate_detections(parts, frames, dets)
     res["checkpoint"] = str(ckpt)
     res["checkpoint_sha256"] = file_sha256(ckpt)

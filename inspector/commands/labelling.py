@@ -7,16 +7,23 @@ import argparse
 import sys
 from pathlib import Path
 
+from inspector.cluster.runtime import add_ray_argument
+
 
 def configure(name: str, parser: argparse.ArgumentParser) -> None:
     if name == "label":
-        parser.add_argument("raw", type=Path, help="the raw capture (.mcap)")
+        parser.add_argument(
+            "raw",
+            type=Path,
+            help="the raw capture (.mcap), or a folder of them (each labelled into -o FOLDER "
+            "under its name; complete outputs are kept, so a rerun resumes)",
+        )
         parser.add_argument(
             "-o",
             "--output",
             type=Path,
             required=True,
-            help="the labelled sequence to write (never the input)",
+            help="the labelled sequence to write (never the input), or the folder of them",
         )
         parser.add_argument(
             "--handeye",
@@ -43,6 +50,7 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             help="also write the report (and truth errors) as JSON here",
         )
         parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+        add_ray_argument(parser)
         parser.set_defaults(func=_label)
     elif name == "stats":
         parser.add_argument("labelled", type=Path, nargs="+", help="labelled sequences (.mcap)")
@@ -148,6 +156,14 @@ def _label(args: argparse.Namespace) -> int:
     from inspector.outputs import check_outputs, write_json
     from inspector.recording.reader import SequenceReader
 
+    if args.raw.is_dir():
+        return _label_folder(args)
+    if args.ray is not None:
+        from inspector.errors import InputError
+
+        raise InputError(
+            "--ray labels a folder of captures, one task each; give the folder", path=args.raw
+        )
     inputs = [args.raw, args.handeye, args.tip]
     check_outputs([args.output, args.json], inputs=inputs)  # before any work
     report = label_capture(
@@ -165,6 +181,67 @@ def _label(args: argparse.Namespace) -> int:
     if args.json is not None:
         out = {"labelling": report.metadata(), "truth_errors": scores.as_dict() if scores else None}
         write_json(args.json, out, inputs=inputs, indent=1)
+    return 0
+
+
+def _label_folder(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from inspector.errors import InputError
+    from inspector.labelling.folder import label_folder
+    from inspector.outputs import check_outputs, write_json
+
+    if args.handeye is not None or args.tip is not None:
+        raise InputError(
+            "a folder's captures are labelled with their own calibration captures: drop "
+            "--handeye / --tip (or label one capture at a time)",
+            path=args.raw,
+        )
+    check_outputs([args.json], inputs=[args.raw])  # before any work
+    disable = args.no_progress or not sys.stderr.isatty()
+
+    def done(res: dict) -> None:
+        c = res["labelling"]["counts"]
+        tqdm.write(
+            f"{res['raw']} -> {args.output / res['output']}: "
+            + ", ".join(f"{k} {v}" for k, v in c.items()),
+            file=sys.stdout,
+        )
+
+    with tqdm(total=0, desc="label", unit="frame", disable=disable, file=sys.stderr) as bar:
+
+        def progress(done_frames: int, total: int) -> None:
+            bar.total = total
+            bar.n = done_frames
+            bar.refresh()
+
+        if args.ray is not None:
+            from inspector.cluster.label import ray_label_runner
+            from inspector.cluster.runtime import ray_session
+
+            with ray_session(args.ray) as ray:
+                report = label_folder(
+                    args.raw,
+                    args.output,
+                    handeye_method=args.handeye_method,
+                    runner=ray_label_runner(ray, handeye_method=args.handeye_method, bar=bar),
+                    on_done=done,
+                )
+        else:
+            report = label_folder(
+                args.raw,
+                args.output,
+                handeye_method=args.handeye_method,
+                on_done=done,
+                progress=progress,
+            )
+    print(
+        f"{args.raw} -> {args.output}: {report.labelled} captures labelled, {report.skipped} "
+        f"already complete"
+        + (f", {len(report.not_raw)} not raw (skipped)" if report.not_raw else "")
+    )
+    if args.json is not None:
+        write_json(args.json, report.as_dict(), inputs=[args.raw], indent=1)
     return 0
 
 

@@ -7,6 +7,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from inspector.cluster.runtime import add_ray_argument
 from inspector.errors import InputError
 
 BUNDLED = Path(__file__).resolve().parents[2] / "model" / "weights"
@@ -112,6 +113,13 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             help="mono checkpoint: run on both images and triangulate (baseline)",
         )
         parser.add_argument("--json", type=Path, default=None, help="write the tables as JSON")
+        add_ray_argument(parser)
+        parser.add_argument(
+            "--workers",
+            type=int,
+            default=None,
+            help="with --ray: inference actors (default: the cluster's CPUs)",
+        )
         parser.set_defaults(func=_eval)
     elif name == "predict":
         parser.add_argument("recording", type=Path, help="the sequence (.mcap); only read")
@@ -221,26 +229,61 @@ def _eval(args: argparse.Namespace) -> int:
 
     inputs = [*args.data, args.manifest, args.ckpt]
     check_outputs([args.json], inputs=[*inputs, args.cache])  # before any work
-    _threads(args)
-    frames = prepare_frames(
-        args.data, manifest=args.manifest, stride=args.stride, cache=args.cache, progress=True
-    )
-    with tempfile.TemporaryDirectory() as tmp:
-        runtime = None
-        if args.runtime == "onnx":
-            runtime = _onnx_runtime(load_parts(args.ckpt)[0], tmp)
-        res = run_evaluation(
-            args.ckpt,
-            frames,
-            users=_users(args.users),
-            runtime=runtime,
-            triangulate=args.triangulate,
+    if args.ray is not None:
+        res = _eval_on_ray(args)
+    else:
+        _threads(args)
+        frames = prepare_frames(
+            args.data, manifest=args.manifest, stride=args.stride, cache=args.cache, progress=True
         )
+        with tempfile.TemporaryDirectory() as tmp:
+            runtime = None
+            if args.runtime == "onnx":
+                runtime = _onnx_runtime(load_parts(args.ckpt)[0], tmp)
+            res = run_evaluation(
+                args.ckpt,
+                frames,
+                users=_users(args.users),
+                runtime=runtime,
+                triangulate=args.triangulate,
+            )
     res["runtime"] = args.runtime
     print(format_tables(res))
     if args.json is not None:
         write_json(args.json, res, inputs=inputs, indent=2)
     return 0
+
+
+def _eval_on_ray(args: argparse.Namespace) -> dict:
+    """Loading as one Ray task per recording, inference on an actor pool; tables here."""
+    from tqdm import tqdm
+
+    from inspector.cluster.evaluate import detections_runner, sequence_map
+    from inspector.cluster.runtime import ray_session
+    from model.pipeline import prepare_frames, run_evaluation
+
+    if args.runtime != "torch" or args.triangulate:
+        raise InputError(
+            "--ray runs the torch runtime without --triangulate; drop --runtime onnx / "
+            "--triangulate or --ray",
+            field="ray",
+        )
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}", field="workers")
+    with ray_session(args.ray) as ray:
+        with tqdm(total=0, desc="load", unit="rec", file=sys.stderr) as bar:
+            frames = prepare_frames(
+                args.data,
+                manifest=args.manifest,
+                stride=args.stride,
+                cache=args.cache,
+                map_sequences=sequence_map(ray, progress=bar),
+            )
+        with tqdm(total=0, desc="eval", unit="frame", file=sys.stderr) as bar:
+            detect = detections_runner(
+                ray, args.ckpt, workers=args.workers, threads=args.threads or 1, progress=bar
+            )
+            return run_evaluation(args.ckpt, frames, users=_users(args.users), detect=detect)
 
 
 def _predict(args: argparse.Namespace) -> int:

@@ -10,10 +10,13 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from inspector.cluster.runtime import add_ray_argument
 from inspector.errors import InputError
 
 if TYPE_CHECKING:
     from inspector.review.app import ReviewApp
+    from inspector.review.rules import RuleConfig
+    from inspector.review.scoring import ScoreSummary
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +58,16 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "--double-review", action="store_true", help="new items need two agreeing verdicts"
         )
-        parser.add_argument("--threads", type=int, default=None, help="torch threads")
+        parser.add_argument(
+            "--threads", type=int, default=None, help="torch threads (with --ray: per worker, 1)"
+        )
+        add_ray_argument(parser)
+        parser.add_argument(
+            "--workers",
+            type=int,
+            default=None,
+            help="with --ray: inference actors (default: the cluster's CPUs)",
+        )
         parser.set_defaults(func=_score)
     elif name == "review":
         parser.add_argument("--db", type=Path, required=True, help="review database")
@@ -142,6 +154,11 @@ def _score(args: argparse.Namespace) -> int:
     if args.threshold_mm <= 0 or args.batch_size < 1:
         raise InputError("--threshold-mm must be positive and --batch-size at least 1")
     recordings = _expand(args.recordings)
+    config = RuleConfig(
+        threshold_mm=args.threshold_mm, stereo_threshold_mm=args.stereo_threshold_mm
+    )
+    if args.ray is not None:
+        return _score_on_ray(args, recordings, config)
     if args.pred:
         from inspector.review.sources import sequence_id_of
         from inspector.review.stored import StoredPredictions
@@ -151,9 +168,6 @@ def _score(args: argparse.Namespace) -> int:
             predictor.require(sequence_id_of(path), path)
     else:
         predictor = CheckpointPredictor(args.ckpt, threads=args.threads)
-    config = RuleConfig(
-        threshold_mm=args.threshold_mm, stereo_threshold_mm=args.stereo_threshold_mm
-    )
     with ReviewStore(args.db, create=True) as store:
         for path in recordings:
             src = RecordingSource(path)
@@ -172,10 +186,59 @@ def _score(args: argparse.Namespace) -> int:
                     )
             finally:
                 src.close()
-            print(
-                f"{path}: {s.kept} kept frames ({s.predicted} predicted, {s.resumed} already "
-                f"scored); {s.queued} items queued (+{s.added} new, {s.updated} updated, "
-                f"{s.retired} retired)"
+            _print_summary(path, s)
+        p = store.progress()
+    print(f"{args.db}: {p['remaining']} items to review, {p['reviewed']} reviewed")
+    return 0
+
+
+def _print_summary(path: Path, s: ScoreSummary) -> None:
+    print(_summary_line(path, s))
+
+
+def _summary_line(path: Path, s: ScoreSummary) -> str:
+    return (
+        f"{path}: {s.kept} kept frames ({s.predicted} predicted, {s.resumed} already "
+        f"scored); {s.queued} items queued (+{s.added} new, {s.updated} updated, "
+        f"{s.retired} retired)"
+    )
+
+
+def _score_on_ray(args: argparse.Namespace, recordings: list[Path], config: RuleConfig) -> int:
+    from tqdm import tqdm
+
+    from inspector.cluster.runtime import ray_session
+    from inspector.cluster.score import score_on_ray
+    from inspector.review.store import ReviewStore
+
+    if args.pred:
+        raise InputError(
+            "--ray scores with a checkpoint (--ckpt); stored predictions (--pred) are read "
+            "here without a model: drop --ray",
+            field="ray",
+        )
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}", field="workers")
+    with ray_session(args.ray) as ray, ReviewStore(args.db, create=True) as store:
+        with tqdm(total=0, desc="score", unit="frame", file=sys.stderr) as bar:
+
+            def progress(done: int, total: int) -> None:
+                bar.total = total
+                bar.n = done
+                bar.refresh()
+
+            score_on_ray(
+                ray,
+                store,
+                recordings,
+                args.ckpt,
+                config=config,
+                batch_size=args.batch_size,
+                workers=args.workers,
+                threads=args.threads,
+                required_verdicts=2 if args.double_review else 1,
+                progress=progress,
+                on_summary=lambda path, s: bar.write(_summary_line(path, s), file=sys.stdout),
             )
         p = store.progress()
     print(f"{args.db}: {p['remaining']} items to review, {p['reviewed']} reviewed")

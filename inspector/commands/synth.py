@@ -5,8 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from inspector.cluster.runtime import add_ray_argument
 from inspector.errors import InputError
+
+if TYPE_CHECKING:
+    from inspector.synth.dataset import DatasetReport, Job
 
 
 def _int(text: str) -> int:
@@ -70,7 +75,12 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "--frames-per-sequence", type=_int, default=900, help="stereo pairs per file"
         )
-        parser.add_argument("--workers", type=_int, default=2, help="worker processes")
+        parser.add_argument(
+            "--workers",
+            type=_int,
+            default=2,
+            help="worker processes (local; with --ray one task per file on the cluster's CPUs)",
+        )
         parser.add_argument("--size", default="640x480", help="image size WxH (default 640x480)")
         parser.add_argument("--seed", type=_int, default=0, help="random seed (default 0)")
         parser.add_argument("--lighting", default=None, help="lighting (default: per file)")
@@ -87,6 +97,7 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             help="png (default), jpeg, or raw: foxglove.RawImage mono8 (fast to read, larger)",
         )
         parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+        add_ray_argument(parser)
         parser.set_defaults(func=_dataset)
     else:  # pragma: no cover - cli.COMMANDS names only these two
         raise ValueError(name)
@@ -202,20 +213,42 @@ def _dataset(args: argparse.Namespace) -> int:
     )
     template.validate()
     jobs = plan(users, patterns, controllers, template)
-    bar = tqdm(total=len(jobs), unit="file", file=sys.stderr, disable=args.no_progress)
+    if args.ray is not None:
+        report = _dataset_on_ray(args, jobs)
+    else:
+        bar = tqdm(total=len(jobs), unit="file", file=sys.stderr, disable=args.no_progress)
 
-    def done(res: dict) -> None:
-        bar.update(1)
-        bar.set_postfix_str(f"{res['file']} {res['seconds']:.0f}s")
+        def done(res: dict) -> None:
+            bar.update(1)
+            bar.set_postfix_str(f"{res['file']} {res['seconds']:.0f}s")
 
-    try:
-        report = run_dataset(args.output_dir, jobs, workers=args.workers, on_done=done)
-        bar.update(report.skipped)
-    finally:
-        bar.close()
+        try:
+            report = run_dataset(args.output_dir, jobs, workers=args.workers, on_done=done)
+            bar.update(report.skipped)
+        finally:
+            bar.close()
     print(
         f"{report.out_dir}: {report.total} files ({report.written} written, {report.skipped} "
         f"already complete, {report.removed_temporaries} stale temporaries removed); "
         f"manifest {report.manifest}"
     )
     return 0
+
+
+def _dataset_on_ray(args: argparse.Namespace, jobs: list[Job]) -> DatasetReport:
+    """The files as Ray tasks; one bar over the frames to write, fed by the workers."""
+    from tqdm import tqdm
+
+    from inspector.cluster.runtime import ray_session
+    from inspector.cluster.synth import ray_runner
+    from inspector.synth.dataset import run_dataset
+
+    with ray_session(args.ray) as ray:
+        with tqdm(
+            total=0, unit="frame", desc="synth-dataset", file=sys.stderr, disable=args.no_progress
+        ) as bar:
+
+            def done(res: dict) -> None:
+                bar.set_postfix_str(f"{res['file']} {res['seconds']:.0f}s")
+
+            return run_dataset(args.output_dir, jobs, on_done=done, runner=ray_runner(ray, bar=bar))

@@ -45,6 +45,31 @@ def _torch_threads(n: int | None) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+def preprocess_pairs(
+    images: NDArray[np.uint8], *, input_size: tuple[int, int], stereo: bool
+) -> NDArray[np.float32]:
+    """Image pairs as the network's input (what ``model.data`` feeds it in training).
+
+    Args:
+        images: (B, 2, H, W) uint8 pairs (cam0, cam1) in the recording's pixels.
+        input_size: (h, w) of the network input.
+        stereo: both images as two channels; else cam0's alone.
+
+    Returns:
+        (B, C, h, w) float32 in [0, 1], C = 2 (stereo) or 1: each image downscaled with
+        ``cv2.INTER_AREA``. Needs no torch, so decoding workers of ``inspector.cluster`` run it.
+    """
+    h, w = input_size
+    imgs = images if stereo else images[:, :1]
+    if imgs.shape[2:] != (h, w):
+        out = np.empty((*imgs.shape[:2], h, w), np.uint8)
+        for b in range(imgs.shape[0]):
+            for c in range(imgs.shape[1]):
+                out[b, c] = cv2.resize(imgs[b, c], (w, h), interpolation=cv2.INTER_AREA)
+        imgs = out
+    return np.ascontiguousarray(imgs).astype(np.float32) / np.float32(255.0)
+
+
 class CheckpointPredictor:
     """A trained checkpoint, bound to one recording's rig with :meth:`bind`.
 
@@ -107,15 +132,9 @@ class CheckpointPredictor:
 
     def preprocess(self, images: NDArray[np.uint8]) -> torch.Tensor:
         """(B, 2, H, W) uint8 -> (B, C, h, w) float32 network input."""
-        h, w = self.input_size
-        imgs = images if self.parts.stereo else images[:, :1]
-        if imgs.shape[2:] != (h, w):
-            out = np.empty((*imgs.shape[:2], h, w), np.uint8)
-            for b in range(imgs.shape[0]):
-                for c in range(imgs.shape[1]):
-                    out[b, c] = cv2.resize(imgs[b, c], (w, h), interpolation=cv2.INTER_AREA)
-            imgs = out
-        return torch.from_numpy(np.ascontiguousarray(imgs)).float().div_(255.0)
+        return torch.from_numpy(
+            preprocess_pairs(images, input_size=self.input_size, stereo=self.parts.stereo)
+        )
 
     def infer(self, x: torch.Tensor) -> PredictionBatch:
         """Network input -> the top detection of each image (tip, score, boxes, orientation)."""

@@ -251,6 +251,136 @@ def _prefetch(
                 t.join(0.05)
 
 
+@dataclass(frozen=True)
+class ScoringPlan:
+    """One recording registered in the review database, and the frames a model must still score.
+
+    Attributes:
+        source: the recording.
+        arrays: its kept frames' labels.
+        recording_id, model_id: the database's ids of the recording and of the model.
+        num_labels: ``/labels`` records (kept or not).
+        todo: kept frame indices this model has not scored, increasing.
+        resumed: kept frames already scored (an interrupted run's).
+    """
+
+    source: ScoringSource
+    arrays: LabelArrays
+    recording_id: int
+    model_id: int
+    num_labels: int
+    todo: tuple[int, ...]
+    resumed: int
+
+    def batches(self, batch_size: int) -> list[list[int]]:
+        """``todo`` cut into batches of ``batch_size`` (the last one shorter): every runner, local
+        or on a cluster, predicts these same batches, so its numbers are the same."""
+        t = list(self.todo)
+        return [t[i : i + batch_size] for i in range(0, len(t), batch_size)]
+
+
+def plan_recording(
+    store: ReviewStore, source: ScoringSource, predictor: TipPredictor
+) -> ScoringPlan:
+    """Registers ``source`` (recording, kept frames, model) and finds the frames left to score."""
+    labels = source.labels()
+    arrays = label_arrays(labels, triangulate=source.triangulate, path=source.path)
+    rec = store.add_recording(source.sequence_id, source.path, num_frames=len(labels))
+    store.put_frames(rec.id, arrays.frame_index.tolist(), arrays.timestamps_ns.tolist())
+    model_id = store.model_id(predictor.name, predictor.checkpoint_sha256)
+    done = store.scored_frames(rec.id, model_id)
+    todo = tuple(int(f) for f in arrays.frame_index if int(f) not in done)
+    return ScoringPlan(source, arrays, rec.id, model_id, len(labels), todo, len(done))
+
+
+def check_batch_output(out: Any, n: int, path: Path) -> PredictionBatch:
+    """A predictor's output for ``n`` frames as a :class:`PredictionBatch` (RecordingError if
+    its shape is wrong)."""
+    if not isinstance(out, PredictionBatch):
+        out = np.asarray(out, dtype=np.float64).reshape(-1, 3)
+        if len(out) != n:
+            raise RecordingError(
+                f"the model returned {len(out)} predictions for {n} frames", path=path
+            )
+    return as_prediction_batch(out, n, path)
+
+
+def store_batch(
+    store: ReviewStore, plan: ScoringPlan, frames: Sequence[int], batch: PredictionBatch
+) -> None:
+    """Commits one batch's predictions and 3D tip errors to ``frame_scores`` (one transaction)."""
+    pos = {int(f): k for k, f in enumerate(plan.arrays.frame_index)}
+    pred = batch.tip_cam0_m
+    gt = plan.arrays.tip_cam0_m[[pos[int(f)] for f in frames]]
+    err = np.linalg.norm(gt - pred, axis=1) * 1000.0
+    store.put_scores(
+        plan.recording_id,
+        plan.model_id,
+        [
+            (
+                int(f),
+                None if not np.isfinite(e) else float(e),
+                None if not np.isfinite(p).all() else p,
+                batch.detail(k),
+            )
+            for k, (f, e, p) in enumerate(zip(frames, err, pred, strict=True))
+        ],
+    )
+
+
+def finish_recording(
+    store: ReviewStore,
+    plan: ScoringPlan,
+    *,
+    config: RuleConfig | None = None,
+    required_verdicts: int = 1,
+) -> ScoreSummary:
+    """Once every kept frame is scored: the rules on the whole recording, then the queue."""
+    config = config or RuleConfig()
+    arrays = plan.arrays
+    n = len(arrays.frame_index)
+    pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
+    pred_all = np.full((n, 3), np.nan)
+    for f, _err, xyz in store.scores(plan.recording_id, plan.model_id):
+        if xyz is not None and f in pos:
+            pred_all[pos[f]] = xyz
+    exclude = np.zeros(n, bool)
+    for lo, hi in store.decided_frame_ranges(plan.recording_id):
+        exclude |= (arrays.frame_index >= lo) & (arrays.frame_index <= hi)
+    stretches, _sev, _err = evaluate(
+        arrays.frame_index,
+        arrays.timestamps_ns,
+        tip_gt_m=arrays.tip_cam0_m,
+        tip_pred_m=pred_all,
+        T_vicon_tip=arrays.T_vicon_tip,
+        tip_triangulated_m=arrays.tip_triangulated_m,
+        config=config,
+        exclude=exclude,
+    )
+    counts = store.sync_items(
+        plan.recording_id,
+        [s.as_dict() for s in stretches],
+        model_id=plan.model_id,
+        required_verdicts=required_verdicts,
+    )
+    log.info(
+        "%s: %d kept frames, %d predicted, %d queued (%s)",
+        plan.source.sequence_id,
+        n,
+        len(plan.todo),
+        len(stretches),
+        counts,
+    )
+    return ScoreSummary(
+        sequence_id=plan.source.sequence_id,
+        kept=n,
+        predicted=len(plan.todo),
+        resumed=plan.resumed,
+        queued=len(stretches),
+        **counts,
+    )
+
+
 def score_recording(
     store: ReviewStore,
     source: ScoringSource,
@@ -271,17 +401,8 @@ def score_recording(
     stored = getattr(predictor, "predict_frames", None)
     if callable(stored):
         predictor.bind_source(source)  # type: ignore[attr-defined]
-    config = config or RuleConfig()
-    labels = source.labels()
-    arrays = label_arrays(labels, triangulate=source.triangulate, path=source.path)
-    n = len(arrays.frame_index)
-    rec = store.add_recording(source.sequence_id, source.path, num_frames=len(labels))
-    store.put_frames(rec.id, arrays.frame_index.tolist(), arrays.timestamps_ns.tolist())
-    model_id = store.model_id(predictor.name, predictor.checkpoint_sha256)
-    done = store.scored_frames(rec.id, model_id)
-    pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
-    todo = [int(f) for f in arrays.frame_index if int(f) not in done]
-    batches = [todo[i : i + batch_size] for i in range(0, len(todo), batch_size)]
+    plan = plan_recording(store, source, predictor)
+    batches = plan.batches(batch_size)
     # A predictor that splits preprocessing from inference gets it done on the decode thread.
     prepare = getattr(predictor, "preprocess", None)
     infer = getattr(predictor, "infer", None)
@@ -296,68 +417,7 @@ def score_recording(
             out = stored(frames)
         else:
             out = infer(inputs) if split else predictor(inputs)
-        if not isinstance(out, PredictionBatch):
-            out = np.asarray(out, dtype=np.float64).reshape(-1, 3)
-            if len(out) != len(frames):
-                raise RecordingError(
-                    f"the model returned {len(out)} predictions for {len(frames)} frames",
-                    path=source.path,
-                )
-        batch = as_prediction_batch(out, len(frames), source.path)
-        pred = batch.tip_cam0_m
-        gt = arrays.tip_cam0_m[[pos[f] for f in frames]]
-        err = np.linalg.norm(gt - pred, axis=1) * 1000.0
-        store.put_scores(
-            rec.id,
-            model_id,
-            [
-                (
-                    f,
-                    None if not np.isfinite(e) else float(e),
-                    None if not np.isfinite(p).all() else p,
-                    batch.detail(k),
-                )
-                for k, (f, e, p) in enumerate(zip(frames, err, pred, strict=True))
-            ],
-        )
+        store_batch(store, plan, frames, check_batch_output(out, len(frames), source.path))
         if progress is not None:
             progress(len(frames))
-    pred_all = np.full((n, 3), np.nan)
-    for f, _err, xyz in store.scores(rec.id, model_id):
-        if xyz is not None and f in pos:
-            pred_all[pos[f]] = xyz
-    exclude = np.zeros(n, bool)
-    for lo, hi in store.decided_frame_ranges(rec.id):
-        exclude |= (arrays.frame_index >= lo) & (arrays.frame_index <= hi)
-    stretches, _sev, _err = evaluate(
-        arrays.frame_index,
-        arrays.timestamps_ns,
-        tip_gt_m=arrays.tip_cam0_m,
-        tip_pred_m=pred_all,
-        T_vicon_tip=arrays.T_vicon_tip,
-        tip_triangulated_m=arrays.tip_triangulated_m,
-        config=config,
-        exclude=exclude,
-    )
-    counts = store.sync_items(
-        rec.id,
-        [s.as_dict() for s in stretches],
-        model_id=model_id,
-        required_verdicts=required_verdicts,
-    )
-    log.info(
-        "%s: %d kept frames, %d predicted, %d queued (%s)",
-        source.sequence_id,
-        n,
-        len(todo),
-        len(stretches),
-        counts,
-    )
-    return ScoreSummary(
-        sequence_id=source.sequence_id,
-        kept=n,
-        predicted=len(todo),
-        resumed=len(done),
-        queued=len(stretches),
-        **counts,
-    )
+    return finish_recording(store, plan, config=config, required_verdicts=required_verdicts)

@@ -42,6 +42,10 @@ PARENT_POLL_S = 0.2
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
+#: ``runner(folder, todo, on_result)``: runs jobs elsewhere (see :func:`run_dataset`).
+Runner = Callable[[Path, Sequence["Job"], Callable[[dict[str, Any]], None]], None]
+
+
 @dataclass(frozen=True)
 class Job:
     """One file of the dataset: its final name and configuration."""
@@ -128,12 +132,18 @@ def is_complete(path: Path) -> bool:
         return False
 
 
-def run_job(out_dir: str, job: Job) -> dict[str, Any]:
-    """Writes one file (in a worker): temporary name, fsync, rename. Returns its summary."""
+def run_job(
+    out_dir: str, job: Job, *, progress: Callable[[int], None] | None = None
+) -> dict[str, Any]:
+    """Writes one file (in a worker): temporary name, fsync, rename. Returns its summary.
+
+    Args:
+        progress: called with the frames written so far (``SequenceSimulator.write``'s).
+    """
     folder = Path(out_dir)
     final = folder / job.name
     t0 = time.monotonic()
-    summary = SequenceSimulator(job.config).write(final, keep_partial=False)
+    summary = SequenceSimulator(job.config).write(final, keep_partial=False, progress=progress)
     return {
         "file": job.name,
         "sequence_id": summary.sequence_id,
@@ -220,8 +230,16 @@ def run_dataset(
     *,
     workers: int = 2,
     on_done: Callable[[dict[str, Any]], None] | None = None,
+    runner: Runner | None = None,
 ) -> DatasetReport:
     """Writes every job's file not yet complete in ``out_dir``, then the manifest.
+
+    Args:
+        workers: processes of the local pool.
+        on_done: called with each written file's summary, as it completes.
+        runner: runs the jobs left to do instead of the local pool (``inspector.cluster``'s
+            Ray runner): ``runner(folder, todo, on_result)`` calls ``on_result(summary)``
+            once per job, in any order.
 
     Raises:
         InputError: the folder cannot be created or written, or workers < 1.
@@ -236,7 +254,7 @@ def run_dataset(
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError("output folder is not writable", path=folder)
     with folder_lock(folder):
-        return _run_locked(folder, jobs, workers=workers, on_done=on_done)
+        return _run_locked(folder, jobs, workers=workers, on_done=on_done, runner=runner)
 
 
 def _run_locked(
@@ -245,6 +263,7 @@ def _run_locked(
     *,
     workers: int,
     on_done: Callable[[dict[str, Any]], None] | None,
+    runner: Runner | None = None,
 ) -> DatasetReport:
     # The lock is ours: every temporary of the dataset's files is a dead run's.
     removed = 0
@@ -287,12 +306,23 @@ def _run_locked(
         skipped,
         removed,
     )
-    if workers == 1 or len(todo) <= 1:
-        results: Iterable[dict[str, Any]] = (run_job(str(folder), j) for j in todo)
-        for res in results:
-            done[res["file"]] = res
-            if on_done:
-                on_done(res)
+
+    def finished(res: dict[str, Any]) -> None:
+        done[res["file"]] = res
+        if on_done:
+            on_done(res)
+
+    if runner is not None:
+        if todo:
+            runner(folder, todo, finished)
+        # Workers killed mid-file (then re-run by the runner) left their temporaries: the
+        # lock is ours, so they are dead runs' and go.
+        for name in (j.name for j in jobs):
+            for path in temporaries_of(folder / name):
+                path.unlink(missing_ok=True)
+    elif workers == 1 or len(todo) <= 1:
+        for j in todo:
+            finished(run_job(str(folder), j))
     else:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(
@@ -302,9 +332,7 @@ def _run_locked(
             initargs=(os.getpid(),),
         ) as pool:
             for res in pool.imap_unordered(_run_job_star, [(str(folder), j) for j in todo]):
-                done[res["file"]] = res
-                if on_done:
-                    on_done(res)
+                finished(res)
     manifest = folder / MANIFEST
     body = {
         "generator": "inspector synth-dataset",

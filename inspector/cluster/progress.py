@@ -1,0 +1,75 @@
+"""One progress bar for a whole Ray job, fed by its workers.
+
+Workers report how far *their* piece of work is (``report(key, done)``: the frames written of
+one file, say) to one small actor; the driver polls the sum and moves its ``tqdm`` bar. Reports
+set a piece's count rather than add to it, so a task that Ray re-runs after its worker died
+starts its piece again from zero instead of counting its frames twice.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from types import ModuleType
+from typing import Any
+
+#: A worker reports at most this often (seconds), and always at the end of its piece.
+REPORT_EVERY_S = 0.25
+
+
+class _Counts:
+    """Frames done per piece of work (the actor's state)."""
+
+    def __init__(self) -> None:
+        self.done: dict[str, int] = {}
+
+    def report(self, key: str, done: int) -> None:
+        self.done[key] = int(done)
+
+    def total(self) -> int:
+        return sum(self.done.values())
+
+
+def progress_actor(ray: ModuleType) -> Any:
+    """A new counting actor (0 CPUs: it only adds numbers); restarted if its process dies."""
+    return ray.remote(num_cpus=0, max_restarts=-1)(_Counts).remote()
+
+
+def reporter(actor: Any, key: str) -> Callable[[int], None]:
+    """In a worker: ``report(done)`` for piece ``key``, sent at most every ``REPORT_EVERY_S``
+    (call ``report(done, final=True)`` at its end)."""
+    last = [0.0]
+
+    def report(done: int, final: bool = False) -> None:
+        now = time.monotonic()
+        if final or now - last[0] >= REPORT_EVERY_S:
+            last[0] = now
+            actor.report.remote(key, int(done))
+
+    return report
+
+
+class DriverBar:
+    """The driver's side: a ``tqdm`` bar moved to the workers' total on each :meth:`poll`.
+
+    Args:
+        ray: the ray module.
+        actor: from :func:`progress_actor`.
+        bar: a ``tqdm`` bar (or anything with ``n``, ``total`` and ``refresh()``).
+        offset: units done before this job (resumed work), shown as done.
+    """
+
+    def __init__(self, ray: ModuleType, actor: Any, bar: Any, *, offset: int = 0) -> None:
+        self.ray, self.actor, self.bar, self.offset = ray, actor, bar, offset
+
+    def poll(self) -> None:
+        try:
+            done = int(self.ray.get(self.actor.total.remote(), timeout=10))
+        except Exception:  # a restarting counter: the bar waits for the next poll
+            return
+        n = self.offset + done
+        if self.bar.total is not None:
+            n = min(n, self.bar.total)
+        if n != self.bar.n:
+            self.bar.n = n
+            self.bar.refresh()
