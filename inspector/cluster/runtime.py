@@ -18,7 +18,9 @@ import contextlib
 import logging
 import os
 import re
+import signal
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -136,27 +138,48 @@ def ray_session(address: str | None, *, num_cpus: int | None = None) -> Iterator
     """
     where = RayAddress.parse(address)
     ray = require_ray()
+    where.check_reachable()  # also when this process runs Ray: a wrong address is an error
     if ray.is_initialized():
         # Someone in this process already runs Ray (a test's instance): use it, leave it.
         yield ray
         return
-    where.check_reachable()
     kwargs: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING}
     if where.kind == LOCAL:
         kwargs.update(num_cpus=num_cpus or local_cpus(), include_dashboard=False)
     else:
         kwargs["address"] = where.text
+    with _process_state_kept():
+        try:
+            ray.init(**kwargs)
+        except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
+            text = str(exc).strip()
+            first = text.splitlines()[0] if text else type(exc).__name__
+            raise InputError(
+                f"--ray {where.text}: cannot join the Ray cluster ({first})", field="ray"
+            ) from None
+        try:
+            yield ray
+        finally:
+            ray.shutdown()
+
+
+@contextlib.contextmanager
+def _process_state_kept() -> Iterator[None]:
+    """Restores what ``ray.init`` changes in this process: its SIGTERM handler and the
+    environment variables it sets (``RAY_CLIENT_MODE``, ``PYTHONBREAKPOINT``...)."""
+    env = dict(os.environ)
+    main = threading.current_thread() is threading.main_thread()
+    sigterm = signal.getsignal(signal.SIGTERM) if main else None
     try:
-        ray.init(**kwargs)
-    except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InputError(
-            f"--ray {where.text}: cannot join the Ray cluster ({first})", field="ray"
-        ) from None
-    try:
-        yield ray
+        yield
     finally:
-        ray.shutdown()
+        for key in [k for k in os.environ if k not in env]:
+            del os.environ[key]
+        for key, value in env.items():
+            if os.environ.get(key) != value:
+                os.environ[key] = value
+        if main and sigterm is not None:
+            signal.signal(signal.SIGTERM, sigterm)
 
 
 def cluster_cpus(ray: ModuleType) -> int:

@@ -1,0 +1,74 @@
+"""One local Ray instance for the tests of this package (``ray.init(num_cpus=2)``), started on
+first use and stopped after the package's last test; skipped where Ray is not installed.
+
+Commands run with ``--ray`` inside these tests join this instance (``ray_session`` uses the
+process's running instance and leaves it running) instead of starting one each.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from collections.abc import Iterator
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+
+@pytest.fixture(scope="package")
+def ray_instance() -> Iterator[ModuleType]:
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+@pytest.fixture(scope="package")
+def ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An untrained stereo3d checkpoint (fixed seed): real weights, real numbers."""
+    import torch
+
+    from model.checkpoint import save_checkpoint
+    from model.variants import build
+
+    torch.manual_seed(0)
+    p = tmp_path_factory.mktemp("ckpt") / "stereo3d.pt"
+    save_checkpoint(p, build("stereo3d"))
+    return p
+
+
+@pytest.fixture(scope="package")
+def labelled(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    """Two tiny labelled recordings (the review tests' writer), 16 frames each, label faults
+    planted (moved labels: queued items)."""
+    from tests.review.recordings import write_labelled
+
+    d = tmp_path_factory.mktemp("labelled")
+    paths = []
+    for k in range(2):
+        p = d / f"seq{k}.mcap"
+        write_labelled(p, FRAMES, sequence_id=f"seq-{k}", label_offsets_m={5 + k: 0.08, 11: 0.1})
+        paths.append(p)
+    return paths
+
+
+#: Frames of each of the ``labelled`` recordings.
+FRAMES = 16
+#: Columns of the review tables that hold the wall-clock time of a write.
+TIME_COLUMNS = {"created_ns", "updated_ns", "added_ns"}
+
+
+def review_tables(db: Path) -> dict[str, list[tuple]]:
+    """Every row of the tables scoring writes, sorted, without wall-clock columns."""
+    con = sqlite3.connect(db)
+    try:
+        out = {}
+        for table in ("recordings", "frames", "models", "frame_scores", "items"):
+            cols = [r[1] for r in con.execute(f"PRAGMA table_info({table})")]
+            keep = [c for c in cols if c not in TIME_COLUMNS]
+            out[table] = sorted(con.execute(f"SELECT {', '.join(keep)} FROM {table}").fetchall())
+        return out
+    finally:
+        con.close()
