@@ -1,0 +1,209 @@
+"""Benchmark of ``inspector score --ray`` (issue 20) and the 547k-frame extrapolation.
+
+(a) Scoring throughput on a local Ray instance (``ray.init(num_cpus=2)``, started once: a
+    cluster is started once too; its start time is printed apart) with 2 inference workers
+    against 1 (target >= 1.7 on 2 cores), and Ray with 1 worker against the single-process
+    command (``score_recording`` as ``inspector score --threads 1`` runs it; target >= 0.85).
+    Every worker and the single-process command run torch on 1 thread. The three modes run
+    interleaved, in a rotated order, ``--repeat`` times, each on a fresh review database over
+    the same recordings; each mode's figure is its median. Wall time covers the whole call
+    (actors started and the checkpoint loaded, decoding, inference, commits, rules, queue);
+    "steady" is the rate after the first batch is committed (actor start-up left out).
+(b) The extrapolation: time to simulate, label and score 547k stereo frames on N 16-core nodes
+    from per-core rates: scoring's from (a) (the 1-worker Ray rate), simulation's and
+    labelling's given with ``--synth-fps`` / ``--label-fps`` (``bench/synth.py`` measures them,
+    frames per second per core, end to end).
+
+The recordings are ``bench/review.py``'s (640x480 textured PNG pairs, one label per frame); the
+model is the bundled ``ssdaf-stereo3d`` checkpoint.
+
+Usage: ``.venv/bin/python bench/cluster.py [--recordings 4] [--frames 96] [--repeat 3]
+[--synth-fps F] [--label-fps F]``.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+import uuid  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from review import checkpoint, write_recording  # noqa: E402  (bench/review.py)
+
+from inspector.review.predictor import CheckpointPredictor  # noqa: E402
+from inspector.review.scoring import score_recording  # noqa: E402
+from inspector.review.sources import RecordingSource  # noqa: E402
+from inspector.review.store import ReviewStore  # noqa: E402
+
+DATASET_FRAMES = 547_000
+FILE_FRAMES = 900  # synth-dataset's default frames per file
+NODE_CORES = 16
+
+
+class Clock:
+    """Wall time of one run and of its part after the first committed batch."""
+
+    def __init__(self) -> None:
+        self.t0 = time.perf_counter()
+        self.first: tuple[float, int] | None = None
+        self.last = (self.t0, 0)
+
+    def tick(self, done: int) -> None:
+        now = time.perf_counter()
+        if self.first is None:
+            self.first = (now, done)
+        self.last = (now, done)
+
+    def rates(self, frames: int) -> tuple[float, float]:
+        wall = time.perf_counter() - self.t0
+        steady = math.nan
+        if self.first is not None and self.last[0] > self.first[0]:
+            steady = (self.last[1] - self.first[1]) / (self.last[0] - self.first[0])
+        return frames / wall, steady
+
+
+def run_local(db: Path, recs: list[Path], ckpt: Path, batch: int) -> tuple[float, float]:
+    clock, done = Clock(), 0
+    predictor = CheckpointPredictor(ckpt, threads=1)
+
+    def step(n: int) -> None:
+        nonlocal done
+        done += n
+        clock.tick(done)
+
+    with ReviewStore(db, create=True) as store:
+        for p in recs:
+            src = RecordingSource(p)
+            try:
+                score_recording(store, src, predictor, batch_size=batch, progress=step)
+            finally:
+                src.close()
+    return clock.rates(done)
+
+
+def run_ray(ray, db: Path, recs: list[Path], ckpt: Path, batch: int, workers: int):  # noqa: ANN001, ANN201
+    from inspector.cluster.score import score_on_ray
+
+    clock, total = Clock(), [0]
+
+    def step(done: int, n: int) -> None:
+        total[0] = n
+        clock.tick(done)
+
+    with ReviewStore(db, create=True) as store:
+        score_on_ray(
+            ray, store, recs, ckpt, batch_size=batch, workers=workers, threads=1, progress=step
+        )
+    return clock.rates(total[0])
+
+
+def extrapolate(score_fps: float, synth_fps: float | None, label_fps: float | None) -> None:
+    print(
+        f"\n(b) {DATASET_FRAMES} frames on N {NODE_CORES}-core nodes, from per-core rates "
+        f"(frames/s/core): synth {synth_fps or float('nan'):.2f}, label "
+        f"{label_fps or float('nan'):.2f}, score {score_fps:.2f}"
+    )
+    files = math.ceil(DATASET_FRAMES / FILE_FRAMES)
+    print(f"    {files} files of {FILE_FRAMES} frames; one task per file (synth, label) ")
+    print("    N   cores  synth+label h  (waves)   score h   total h")
+    for n in (1, 2, 4, 8, 16, 32):
+        cores = NODE_CORES * n
+        waves = math.ceil(files / cores)
+        per_file_s = 0.0
+        if synth_fps and label_fps:
+            per_file_s = FILE_FRAMES / synth_fps + FILE_FRAMES / label_fps
+        sl_h = waves * per_file_s / 3600
+        sc_h = DATASET_FRAMES / (score_fps * cores) / 3600
+        print(f"  {n:3d} {cores:6d}  {sl_h:12.2f}  ({waves:4d})  {sc_h:9.2f}  {sl_h + sc_h:8.2f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--recordings", type=int, default=4)
+    ap.add_argument("--frames", type=int, default=96)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--batch-size", type=int, default=16)
+    ap.add_argument("--ckpt", type=Path, default=None)
+    ap.add_argument("--synth-fps", type=float, default=None, help="bench/synth.py's, per core")
+    ap.add_argument("--label-fps", type=float, default=None, help="bench/synth.py's, per core")
+    args = ap.parse_args()
+    import ray
+
+    print(
+        f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, Ray {ray.__version__}; load average "
+        f"{os.getloadavg()[0]:.1f} at the start"
+    )
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        ckpt, how = checkpoint(tmp, args.ckpt)
+        recs = []
+        for k in range(args.recordings):
+            p = tmp / f"rec{k}.mcap"
+            write_recording(p, args.frames)
+            recs.append(p)
+        frames = args.recordings * args.frames
+        print(f"{args.recordings} recordings x {args.frames} frames 640x480 PNG, model {how}")
+        t = time.perf_counter()
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+        print(f"local Ray instance started in {time.perf_counter() - t:.1f} s (not counted)")
+        try:
+            run_ray(ray, tmp / "warm.sqlite", recs[:1], ckpt, args.batch_size, 2)  # worker pool
+            modes = ["local", "ray1", "ray2"]
+            got: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
+            loads = []
+            for r in range(args.repeat):
+                for m in modes[r % 3 :] + modes[: r % 3]:
+                    db = tmp / f"{m}-{r}-{uuid.uuid4().hex[:6]}.sqlite"
+                    if m == "local":
+                        got[m].append(run_local(db, recs, ckpt, args.batch_size))
+                    else:
+                        got[m].append(run_ray(ray, db, recs, ckpt, args.batch_size, int(m[-1])))
+                    loads.append(os.getloadavg()[0])
+                    print(
+                        f"  round {r + 1} {m:5s}: {got[m][-1][0]:6.2f} frames/s wall, "
+                        f"{got[m][-1][1]:6.2f} steady"
+                    )
+        finally:
+            ray.shutdown()
+    med = {
+        m: (statistics.median(v[0] for v in got[m]), statistics.median(v[1] for v in got[m]))
+        for m in got
+    }
+    print(
+        f"\n(a) scoring {frames} frames, median of {args.repeat} interleaved rounds "
+        f"(load average {min(loads):.1f}-{max(loads):.1f} during the rounds):"
+    )
+    for m, label in (
+        ("local", "single process"),
+        ("ray1", "Ray, 1 worker"),
+        ("ray2", "Ray, 2 workers"),
+    ):
+        print(f"    {label:15s} {med[m][0]:6.2f} frames/s wall  {med[m][1]:6.2f} steady")
+    print(
+        f"    2 workers / 1 worker: {med['ray2'][0] / med['ray1'][0]:.2f} wall, "
+        f"{med['ray2'][1] / med['ray1'][1]:.2f} steady (target >= 1.7)"
+    )
+    print(
+        f"    Ray 1 worker / single process: {med['ray1'][0] / med['local'][0]:.2f} wall, "
+        f"{med['ray1'][1] / med['local'][1]:.2f} steady (target >= 0.85)"
+    )
+    extrapolate(med["ray1"][1], args.synth_fps, args.label_fps)
+
+
+if __name__ == "__main__":
+    main()
