@@ -72,3 +72,7 @@ class ModelError(InspectorError):
 
 class ReviewError(InspectorError):
     """The review database is unusable (newer schema, locked, read-only) or a request conflicts."""
+
+
+class ClusterError(InspectorError):
+    """The Ray cluster cannot run the work (a worker dying again after every retry)."""

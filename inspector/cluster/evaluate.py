@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .runtime import MAX_RETRIES, cluster_cpus, wait_all
+from .runtime import MAX_RETRIES, cluster_cpus, ray_errors, wait_all
 
 #: Batches of frames per actor call.
 CHUNK_BATCHES = 4
@@ -116,12 +116,8 @@ def detections_runner(
             while submitted < min(len(starts), 2 * n_workers):
                 submit()
             for _ in starts:
-                try:
+                with ray_errors(ray):
                     k, dets = pool.get_next_unordered()
-                except ray.exceptions.RayTaskError as exc:
-                    if isinstance(getattr(exc, "cause", None), BaseException):
-                        raise exc.cause from None
-                    raise
                 out[k] = dets
                 if progress is not None:
                     progress.update(len(dets))

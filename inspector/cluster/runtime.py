@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
 
-from inspector.errors import InputError
+from inspector.errors import ClusterError, InputError
 
 log = logging.getLogger(__name__)
 
@@ -152,10 +152,9 @@ def ray_session(address: str | None, *, num_cpus: int | None = None) -> Iterator
         try:
             ray.init(**kwargs)
         except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
-            text = str(exc).strip()
-            first = text.splitlines()[0] if text else type(exc).__name__
             raise InputError(
-                f"--ray {where.text}: cannot join the Ray cluster ({first})", field="ray"
+                f"--ray {where.text}: cannot join the Ray cluster ({_first_line(exc)})",
+                field="ray",
             ) from None
         try:
             yield ray
@@ -215,15 +214,34 @@ def wait_all(
 
 
 def get(ray: ModuleType, ref: Any) -> Any:
-    """``ray.get(ref)``, a task's own exception re-raised as itself (Ray wraps it with the
-    worker's traceback, which the CLI must not print: an ``InspectorError`` stays one line)."""
-    try:
+    """``ray.get(ref)`` through :func:`ray_errors`."""
+    with ray_errors(ray):
         return ray.get(ref)
+
+
+@contextlib.contextmanager
+def ray_errors(ray: ModuleType) -> Iterator[None]:
+    """A task's own exception re-raised as itself (Ray wraps it with the worker's traceback,
+    which the CLI must not print: an ``InspectorError`` stays one line); Ray's own failures
+    (a worker or actor dead after every retry, an object lost) as one-line ``ClusterError``s.
+    """
+    try:
+        yield
     except ray.exceptions.RayTaskError as exc:
         cause = getattr(exc, "cause", None)
         if isinstance(cause, BaseException):
             raise cause from None
-        raise
+        raise ClusterError(f"a Ray task failed: {_first_line(exc)}") from None
+    except ray.exceptions.RayError as exc:
+        raise ClusterError(
+            f"a Ray worker failed again after {MAX_RETRIES} retries ({type(exc).__name__}: "
+            f"{_first_line(exc)})"
+        ) from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def add_ray_argument(parser: Any) -> None:

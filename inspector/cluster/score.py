@@ -30,13 +30,11 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-import numpy as np
 from numpy.typing import NDArray
 
 from inspector.errors import InputError
 from inspector.review.rules import RuleConfig
 from inspector.review.scoring import (
-    PredictionBatch,
     ScoreSummary,
     ScoringPlan,
     check_batch_output,
@@ -47,7 +45,7 @@ from inspector.review.scoring import (
 from inspector.review.sources import RecordingSource
 from inspector.review.store import ReviewStore
 
-from .runtime import MAX_RETRIES, cluster_cpus, get
+from .runtime import MAX_RETRIES, cluster_cpus, get, ray_errors
 
 log = logging.getLogger(__name__)
 
@@ -211,7 +209,7 @@ def score_on_ray(
                     chunk = chunks[k]
                     plan = plans[chunk.recording]
                     for frames, batch in zip(chunk.batches, batches, strict=True):
-                        store_batch(store, plan, frames, _as_batch(batch))
+                        store_batch(store, plan, frames, batch)
                         done_frames += len(frames)
                         if progress is not None:
                             progress(done_frames, total)
@@ -226,12 +224,6 @@ def score_on_ray(
     finally:
         for src in sources:
             src.close()
-
-
-def _as_batch(batch: Any) -> PredictionBatch:
-    if not isinstance(batch, PredictionBatch):  # pragma: no cover - actors return these
-        raise TypeError(type(batch))
-    return batch
 
 
 def _actor_pool(
@@ -260,16 +252,6 @@ def _actor_pool(
 
 
 def _next_result(ray: ModuleType, pool: Any) -> tuple[int, list[Any]]:
-    """The next finished chunk, a task's own exception re-raised as itself."""
-    try:
+    """The next finished chunk (errors as :func:`runtime.ray_errors` makes them)."""
+    with ray_errors(ray):
         return pool.get_next_unordered()
-    except ray.exceptions.RayTaskError as exc:
-        cause = getattr(exc, "cause", None)
-        if isinstance(cause, BaseException):
-            raise cause from None
-        raise
-
-
-def chunk_sizes(chunks: Sequence[Chunk]) -> NDArray[np.int64]:
-    """Frames per chunk (for reports and benches)."""
-    return np.array([c.frames for c in chunks], dtype=np.int64)

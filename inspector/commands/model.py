@@ -231,6 +231,8 @@ def _eval(args: argparse.Namespace) -> int:
     check_outputs([args.json], inputs=[*inputs, args.cache])  # before any work
     if args.ray is not None:
         res = _eval_on_ray(args)
+    elif args.workers is not None:
+        raise InputError("--workers sets the inference actors of --ray; add --ray", field="workers")
     else:
         _threads(args)
         frames = prepare_frames(

@@ -159,6 +159,8 @@ def _score(args: argparse.Namespace) -> int:
     )
     if args.ray is not None:
         return _score_on_ray(args, recordings, config)
+    if args.workers is not None:
+        raise InputError("--workers sets the inference actors of --ray; add --ray", field="workers")
     if args.pred:
         from inspector.review.sources import sequence_id_of
         from inspector.review.stored import StoredPredictions

@@ -78,3 +78,18 @@ def test_the_commands_do_not_import_ray_without_ray() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_ray_failures_become_one_line_errors() -> None:
+    ray = pytest.importorskip("ray")
+    from inspector.cluster.runtime import ray_errors
+    from inspector.errors import ClusterError
+
+    cause = InputError("no labels", path="x.mcap")
+    wrapped = ray.exceptions.RayTaskError("label_job", "Traceback...\n  many lines", cause)
+    with pytest.raises(InputError) as got, ray_errors(ray):
+        raise wrapped
+    assert str(got.value) == "x.mcap: no labels"  # the worker's own error, not Ray's wrapper
+    with pytest.raises(ClusterError, match=r"failed again after 3 retries \(RayActorError"):
+        with ray_errors(ray):
+            raise ray.exceptions.RayActorError()
