@@ -10,7 +10,8 @@
     (actors started and the checkpoint loaded, decoding, inference, commits, rules, queue);
     "steady" is the rate after the first batch is committed (actor start-up left out).
 (b) The extrapolation: time to simulate, label and score 547k stereo frames on N 16-core nodes
-    from per-core rates: scoring's from (a) (the 1-worker Ray rate), simulation's and
+    from per-core rates: scoring's from (a) (the single-process command's frames per
+    CPU-second times Ray's measured steady 1-worker overhead), simulation's and
     labelling's given with ``--synth-fps`` / ``--label-fps`` (``bench/synth.py`` measures them,
     frames per second per core, end to end).
 
@@ -76,8 +77,11 @@ class Clock:
         return frames / wall, steady
 
 
-def run_local(db: Path, recs: list[Path], ckpt: Path, batch: int) -> tuple[float, float]:
+def run_local(db: Path, recs: list[Path], ckpt: Path, batch: int) -> tuple[float, float, float]:
+    """(wall, steady, CPU) frames/s; CPU: frames per CPU-second of this process (its decode
+    thread included): the per-core rate, unaffected by other jobs' load."""
     clock, done = Clock(), 0
+    cpu0 = time.process_time()
     predictor = CheckpointPredictor(ckpt, threads=1)
 
     def step(n: int) -> None:
@@ -92,7 +96,7 @@ def run_local(db: Path, recs: list[Path], ckpt: Path, batch: int) -> tuple[float
                 score_recording(store, src, predictor, batch_size=batch, progress=step)
             finally:
                 src.close()
-    return clock.rates(done)
+    return (*clock.rates(done), done / (time.process_time() - cpu0))
 
 
 def run_ray(ray, db: Path, recs: list[Path], ckpt: Path, batch: int, workers: int):  # noqa: ANN001, ANN201
@@ -108,7 +112,7 @@ def run_ray(ray, db: Path, recs: list[Path], ckpt: Path, batch: int, workers: in
         score_on_ray(
             ray, store, recs, ckpt, batch_size=batch, workers=workers, threads=1, progress=step
         )
-    return clock.rates(total[0])
+    return (*clock.rates(total[0]), math.nan)
 
 
 def extrapolate(score_fps: float, synth_fps: float | None, label_fps: float | None) -> None:
@@ -164,7 +168,7 @@ def main() -> None:
         try:
             run_ray(ray, tmp / "warm.sqlite", recs[:1], ckpt, args.batch_size, 2)  # worker pool
             modes = ["local", "ray1", "ray2"]
-            got: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
+            got: dict[str, list[tuple[float, float, float]]] = {m: [] for m in modes}
             loads = []
             for r in range(args.repeat):
                 for m in modes[r % 3 :] + modes[: r % 3]:
@@ -202,7 +206,13 @@ def main() -> None:
         f"    Ray 1 worker / single process: {med['ray1'][0] / med['local'][0]:.2f} wall, "
         f"{med['ray1'][1] / med['local'][1]:.2f} steady (target >= 0.85)"
     )
-    extrapolate(med["ray1"][1], args.synth_fps, args.label_fps)
+    cpu_fps = statistics.median(v[2] for v in got["local"])
+    overhead = min(1.0, med["ray1"][1] / med["local"][1])
+    print(
+        f"    per core (CPU time of the single-process runs): {cpu_fps:.2f} frames/s; with "
+        f"Ray's measured steady overhead ({overhead:.2f}): {cpu_fps * overhead:.2f}"
+    )
+    extrapolate(cpu_fps * overhead, args.synth_fps, args.label_fps)
 
 
 if __name__ == "__main__":
