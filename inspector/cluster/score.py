@@ -4,7 +4,8 @@ The driver is the only writer of the review database. For each recording it regi
 recording and the model and finds the frames left to score (``scoring.plan_recording``: an
 interrupted run resumes), cuts them into the batches the local command would predict
 (``ScoringPlan.batches``) and groups consecutive batches into chunks. Per chunk, a CPU task
-decodes the image pairs and turns them into network inputs (``predictor.preprocess_pairs``);
+decodes the image pairs and resizes them to the network input (``predictor.resize_pairs``, uint8:
+a quarter of the bytes of the float input through the object store);
 an actor of a ``ray.util.ActorPool`` (each loads the checkpoint once) predicts the chunk batch by
 batch; the driver commits each batch (``scoring.store_batch``) as it arrives and, once a
 recording is complete (and every recording before it, so the queue's items are made in the
@@ -87,13 +88,14 @@ def chunks_of(plans: Sequence[ScoringPlan], *, batch_size: int, chunk_batches: i
 
 
 def decode_chunk(chunk: Chunk, input_size: tuple[int, int], stereo: bool) -> list[NDArray]:
-    """In a CPU task: each batch's pairs decoded and made network inputs, (B, C, h, w) float32."""
-    from inspector.review.predictor import preprocess_pairs
+    """In a CPU task: each batch's pairs decoded and resized to the network input,
+    (B, C, h, w) uint8 (``predictor.resize_pairs``; the actor scales them)."""
+    from inspector.review.predictor import resize_pairs
 
     src = RecordingSource(chunk.path)
     try:
         return [
-            preprocess_pairs(src.images(list(b)), input_size=input_size, stereo=stereo)
+            resize_pairs(src.images(list(b)), input_size=input_size, stereo=stereo)
             for b in chunk.batches
         ]
     finally:
@@ -116,6 +118,7 @@ class ScoreActor:
         import torch
 
         from inspector.recording import SequenceReader
+        from inspector.review.predictor import scale_pairs
 
         rig = self._rigs.get(chunk.path)
         if rig is None:
@@ -124,7 +127,7 @@ class ScoreActor:
         self.predictor.bind(rig)
         out = []
         for b, x in zip(chunk.batches, inputs, strict=True):
-            res = self.predictor.infer(torch.from_numpy(x))
+            res = self.predictor.infer(torch.from_numpy(scale_pairs(x)))
             out.append(check_batch_output(res, len(b), Path(chunk.path)))
         return k, out
 
