@@ -191,7 +191,8 @@ def score_on_ray(
         finish_ready()  # recordings with nothing left to predict
         if chunks:
             h, w = predictor.input_size
-            pool, actors = _actor_pool(ray, ckpt, predictor.checkpoint_sha256, n_workers, threads)
+            n_actors = min(n_workers, len(chunks))  # no actor without a chunk to predict
+            pool, actors = _actor_pool(ray, ckpt, predictor.checkpoint_sha256, n_actors, threads)
             decode = ray.remote(num_cpus=DECODE_CPUS, max_retries=MAX_RETRIES)(decode_chunk)
             stereo = bool(predictor.parts.stereo)
             ahead = AHEAD_PER_WORKER * len(actors)
