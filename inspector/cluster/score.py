@@ -3,8 +3,9 @@
 The driver is the only writer of the review database. For each recording it registers the
 recording and the model and finds the frames left to score (``scoring.plan_recording``: an
 interrupted run resumes), cuts them into the batches the local command would predict
-(``ScoringPlan.batches``) and groups consecutive batches into chunks. Per chunk, a CPU task
-decodes the image pairs and resizes them to the network input (``predictor.resize_pairs``, uint8:
+(``ScoringPlan.batches``) and groups consecutive batches into chunks. Per chunk, a decoding actor
+(a long-lived CPU worker, one per inference actor, chunks dealt round-robin) decodes the image
+pairs and resizes them to the network input (``predictor.resize_pairs``, uint8:
 a quarter of the bytes of the float input through the object store);
 an actor of a ``ray.util.ActorPool`` (each loads the checkpoint once) predicts the chunk batch by
 batch; the driver commits each batch (``scoring.store_batch``) as it arrives and, once a
@@ -12,14 +13,14 @@ recording is complete (and every recording before it, so the queue's items are m
 local command's order), runs the rules and updates the queue (``scoring.finish_recording``).
 The numbers are the local command's: the same batches through the same network and code.
 
-Faults: a decode task whose worker dies is re-run (``max_retries``); an actor whose process
-dies is restarted, reloading the checkpoint, and its pending chunk re-run (``max_restarts``,
+Faults: an actor (decoding or inference) whose process dies is restarted, an inference actor
+reloading the checkpoint, and its pending chunks re-run (``max_restarts``,
 ``max_task_retries``). Scores are keyed by (recording, model, frame) and committed once per
 chunk result, so a re-run chunk is neither lost nor counted twice.
 
-Resources: an actor asks Ray for half a CPU and runs torch on ``threads`` threads (default 1);
-a decode task asks for half a CPU. On a node of C CPUs, W workers leave C - W/2 for decoding,
-and at most two chunks per worker are decoded ahead (the object store holds no more).
+Resources: an inference actor asks Ray for half a CPU and runs torch on ``threads`` threads
+(default 1), its decoding actor for the other half: W workers take W CPUs. At most two chunks
+per worker are decoded ahead (the object store holds no more).
 """
 
 from __future__ import annotations
@@ -100,6 +101,15 @@ def decode_chunk(chunk: Chunk, input_size: tuple[int, int], stereo: bool) -> lis
         ]
     finally:
         src.close()
+
+
+class DecodeActor:
+    """One decoding worker: a long-lived CPU process running :func:`decode_chunk` (Ray ends
+    idle task workers above a node's CPU count within a second, so decoding as plain tasks
+    beside inference actors would start a fresh Python for nearly every chunk)."""
+
+    def decode(self, chunk: Chunk, input_size: tuple[int, int], stereo: bool) -> list[NDArray]:
+        return decode_chunk(chunk, input_size, stereo)
 
 
 class ScoreActor:
@@ -192,8 +202,16 @@ def score_on_ray(
         if chunks:
             h, w = predictor.input_size
             n_actors = min(n_workers, len(chunks))  # no actor without a chunk to predict
-            pool, actors = _actor_pool(ray, ckpt, predictor.checkpoint_sha256, n_actors, threads)
-            decode = ray.remote(num_cpus=DECODE_CPUS, max_retries=MAX_RETRIES)(decode_chunk)
+            decoders = _decoders(ray, n_actors)  # they start while the checkpoints load
+            try:
+                pool, actors = _actor_pool(
+                    ray, ckpt, predictor.checkpoint_sha256, n_actors, threads
+                )
+            except BaseException:
+                for d in decoders:
+                    ray.kill(d)
+                raise
+            actors_all = actors + decoders
             stereo = bool(predictor.parts.stereo)
             ahead = AHEAD_PER_WORKER * len(actors)
             submitted = 0
@@ -201,7 +219,7 @@ def score_on_ray(
             def submit() -> None:
                 nonlocal submitted
                 c = chunks[submitted]
-                ref = decode.remote(c, (h, w), stereo)
+                ref = decoders[submitted % len(decoders)].decode.remote(c, (h, w), stereo)
                 pool.submit(lambda a, v: a.predict.remote(*v), (submitted, c, ref))
                 submitted += 1
 
@@ -222,12 +240,19 @@ def score_on_ray(
                     if submitted < len(chunks):
                         submit()
             finally:
-                for a in actors:
+                for a in actors_all:
                     ray.kill(a)
         return summaries
     finally:
         for src in sources:
             src.close()
+
+
+def _decoders(ray: ModuleType, n: int) -> list[Any]:
+    cls = ray.remote(num_cpus=DECODE_CPUS, max_restarts=MAX_RETRIES, max_task_retries=MAX_RETRIES)(
+        DecodeActor
+    )
+    return [cls.remote() for _ in range(n)]
 
 
 def _actor_pool(
