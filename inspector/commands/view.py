@@ -16,6 +16,9 @@ from inspector.errors import InputError
 
 log = logging.getLogger(__name__)
 
+#: JPEG quality of the images ``--web`` sends (``--png`` sends them losslessly).
+WEB_JPEG_QUALITY = 90
+
 
 def configure(name: str, parser: argparse.ArgumentParser) -> None:
     if name == "view":
@@ -52,6 +55,12 @@ def _add_output_args(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with --web: exit once everything is logged instead of serving until Ctrl-C",
     )
+    parser.add_argument(
+        "--png",
+        action="store_true",
+        help="with --web: send the images losslessly, as the recording stores them "
+        "(--image-format source), instead of as JPEG",
+    )
 
 
 def _add_sequence_inputs(parser: argparse.ArgumentParser) -> None:
@@ -87,16 +96,19 @@ def _configure_view(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--image-format",
         choices=("source", "jpeg", "png", "raw"),
-        default="source",
-        help="how images are stored in the Rerun recording: source (default: the recording's "
-        "own PNG/JPEG bytes, lossless, no re-encoding) or jpeg (quality 95, about a third "
-        "of the size of PNG), png, raw",
+        default=None,
+        help="how images are stored in the Rerun recording: source (default, except with "
+        "--web: the recording's own PNG/JPEG bytes, lossless, no re-encoding), jpeg (default "
+        f"with --web, quality {WEB_JPEG_QUALITY}: a fraction of the bytes for the browser to "
+        "take in), png, raw",
     )
     _add_output_args(parser)
     parser.set_defaults(func=run_view)
 
 
-def _open_source(stack: ExitStack, recording: Path, preds: list[Path]):  # noqa: ANN202
+def _open_source(stack: ExitStack, recording: Path, preds: list[Path], *, anchors: bool = True):  # noqa: ANN202
+    """The sequence and its predictions, checked; ``anchors=False`` leaves the debugging
+    layer's default-box matchers out (`_anchor_matchers` builds them later)."""
     from inspector.recording import SequenceReader
     from inspector.views.source import SequenceSource
 
@@ -106,14 +118,23 @@ def _open_source(stack: ExitStack, recording: Path, preds: list[Path]):  # noqa:
     seq = stack.enter_context(SequenceReader(recording))
     pred_readers = [stack.enter_context(SequenceReader(p)) for p in preds]
     _check_values(seq, pred_readers)
-    matchers = []
-    if pred_readers:
-        from inspector.views.anchors import AnchorMatcher
+    source = SequenceSource(seq, pred_readers)
+    if anchors:
+        source.anchor_matchers = _anchor_matchers(source)
+    return source
 
-        for r in pred_readers:
-            meta = r.metadata.get("prediction") or {}
-            matchers.append(AnchorMatcher.from_prediction_metadata(meta, seq.rig.cam0.width))
-    return SequenceSource(seq, pred_readers, anchor_matchers=matchers)
+
+def _anchor_matchers(source) -> list:  # noqa: ANN001
+    """Per prediction file, its model's default-box matcher (imports torch: seconds)."""
+    if not source.preds:
+        return []
+    from inspector.views.anchors import AnchorMatcher
+
+    width = source.rig.cam0.width
+    return [
+        AnchorMatcher.from_prediction_metadata(r.metadata.get("prediction") or {}, width)
+        for r in source.preds
+    ]
 
 
 def _check_values(seq, preds) -> None:  # noqa: ANN001
@@ -179,6 +200,24 @@ def _log_audit(rec, audit, source, start: int, stop: int) -> None:  # noqa: ANN0
             )
 
 
+def _log_anchor_layer(rec, source, start: int, stop: int, every: int) -> None:  # noqa: ANN001
+    """The debugging layer's matched default boxes, once the rest is logged (torch is slow
+    to import, and the layer is hidden by default)."""
+    if not source.preds or not source.has_labels:
+        return
+    from inspector.views.rerun_anchors import log_matched_anchors
+
+    source.anchor_matchers = _anchor_matchers(source)
+    if not any(m is not None for m in source.anchor_matchers):
+        return
+    log_matched_anchors(
+        rec,
+        source.frames(start, stop, every, images=False),
+        source.sources,
+        t0_ns=int(source.timestamps_ns[start]),
+    )
+
+
 def _wait_for_ctrl_c(message: str) -> None:
     print(message, flush=True)
     stop = threading.Event()
@@ -188,6 +227,20 @@ def _wait_for_ctrl_c(message: str) -> None:
             pass
     except KeyboardInterrupt:
         pass
+
+
+def _image_format(args: argparse.Namespace, mode: str) -> str:
+    """``--image-format``, or its default: JPEG for the web viewer (``--png``: as stored)."""
+    if args.image_format is not None:
+        if getattr(args, "png", False) and args.image_format != "source":
+            raise InputError(
+                f"--png and --image-format {args.image_format} disagree: give one",
+                field="png",
+            )
+        return str(args.image_format)
+    if mode == "web" and not getattr(args, "png", False):
+        return "jpeg"
+    return "source"
 
 
 def run_view(args: argparse.Namespace) -> int:
@@ -200,16 +253,24 @@ def run_view(args: argparse.Namespace) -> int:
 
     if args.every < 1:
         raise InputError(f"--every {args.every}: must be >= 1", field="every")
+    mode = "save" if args.save else "web" if args.web else "spawn" if args.spawn else None
+    if mode is None:
+        mode = "spawn" if rerun_sinks.has_display() else "web"
+    image_format = _image_format(args, mode)
     with ExitStack() as stack:
-        source = _open_source(stack, args.recording, args.pred)
+        launching = None
+        if mode == "web":
+            # Started first: the viewer process comes up while the files are opened and checked.
+            launching = stack.enter_context(
+                rerun_sinks.launch_web_viewer(host=args.host, web_port=args.port)
+            )
+        # The debugging layer's matchers (torch) are built after everything else is logged.
+        source = _open_source(stack, args.recording, args.pred, anchors=False)
         start, stop = parse_frame_range(args.frames, source.num_frames)
         audits = [_open_audit(stack, p, source, args.pred) for p in getattr(args, "audit", [])]
         rectified = not args.no_rectified
         blueprint = default_blueprint(source.sources, rectified=rectified, audit=bool(audits))
         rec = rr.RecordingStream("hmd-inspector", recording_id=source.sequence.sequence_id)
-        mode = "save" if args.save else "web" if args.web else "spawn" if args.spawn else None
-        if mode is None:
-            mode = "spawn" if rerun_sinks.has_display() else "web"
         viewer = None
         output = None
         if mode == "save":
@@ -219,15 +280,13 @@ def run_view(args: argparse.Namespace) -> int:
             # beside and renamed at the end, and never over an input.
             inputs = [args.recording, *args.pred, *getattr(args, "audit", [])]
             output = RrdOutput(rec, args.save, inputs=inputs, blueprint=blueprint)
-        elif mode == "web":
-            viewer = stack.enter_context(
-                rerun_sinks.start_web_viewer(host=args.host, web_port=args.port)
-            )
+        elif launching is not None:
+            viewer = launching.wait_ready()
             rerun_sinks.connect(rec, viewer, blueprint)
             print(f"Rerun web viewer: {viewer.url}", flush=True)
         else:
             rec.spawn(default_blueprint=blueprint)
-        frames = source.frames(start, stop, args.every, encoded=args.image_format == "source")
+        frames = source.frames(start, stop, args.every, encoded=image_format == "source")
         if output is not None:
             frames = output.guard(frames)
         try:
@@ -238,8 +297,10 @@ def run_view(args: argparse.Namespace) -> int:
                 sources=source.sources,
                 info=source.info(),
                 rectify=rectified,
-                image_format=args.image_format,
+                image_format=image_format,
+                jpeg_quality=WEB_JPEG_QUALITY if mode == "web" else 95,
             )
+            _log_anchor_layer(rec, source, start, stop, args.every)
             for audit in audits:
                 _log_audit(rec, audit, source, start, stop)
             if output is not None:
@@ -343,7 +404,8 @@ def run_demo(args: argparse.Namespace) -> int:
         frames=None,
         every=1,
         no_rectified=False,
-        image_format="source",
+        image_format=None,
+        png=args.png,
         save=args.save,
         web=args.web,
         spawn=args.spawn,

@@ -40,7 +40,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize
 
 from inspector.errors import CalibrationError
 from inspector.geometry.transforms import rotvec_from_R
@@ -435,6 +434,10 @@ def _solve(
                 offset + p[0] * 1e5, everything, drift=(drift_ppm + p[1]) * 1e-6, ref_ns=ref
             )
             return 1.0 - r if np.isfinite(r) else 2.0
+
+        # Imported here: scipy.optimize takes seconds to import, and every view imports this
+        # package (for the hand cube) without ever estimating a clock.
+        from scipy.optimize import minimize
 
         opt = minimize(
             cost,

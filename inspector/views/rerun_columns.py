@@ -47,18 +47,31 @@ class FrameBlock:
     Args:
         rec: the recording stream.
         size: frames per block.
+        first: frames in the first block; each later block holds twice as many, up to ``size``.
+            A viewer that is watching live gets the first frames at once (1 frame, then 2, 4,
+            ...) instead of after a whole block, while a long sequence still goes out in
+            few, large chunks.
     """
 
-    def __init__(self, rec: rr.RecordingStream, *, size: int = 32) -> None:
+    def __init__(
+        self, rec: rr.RecordingStream, *, size: int = 32, first: int | None = None
+    ) -> None:
         self.rec = rec
-        self.size = size
+        self.max_size = int(size)
+        #: frames the block in progress holds before it is sent.
+        self.size = self.max_size if first is None else max(1, min(int(first), self.max_size))
         self.frames: list[int] = []
         self.times_ns: list[int] = []
         self.entities: dict[str, _Entity] = {}
 
+    @property
+    def full(self) -> bool:
+        """The block holds ``size`` frames: `flush` it."""
+        return len(self.frames) >= self.size
+
     def start_frame(self, frame: int, time_ns: int) -> None:
         """Opens a row; flushes first when the block is full."""
-        if len(self.frames) >= self.size:
+        if self.full:
             self.flush()
         self.frames.append(int(frame))
         self.times_ns.append(int(time_ns))
@@ -104,3 +117,4 @@ class FrameBlock:
             ent.rows.clear()
         self.frames.clear()
         self.times_ns.clear()
+        self.size = min(2 * self.size, self.max_size)

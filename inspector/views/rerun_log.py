@@ -187,8 +187,10 @@ class SequenceLogger:
         self.remap: PinholeRemap | None = pinhole_view(rig.cam0) if rectify else None
         self.summary = ErrorSummary()
         self._scalars = _ScalarBuffer(rec)
-        self._block = FrameBlock(rec, size=_BLOCK_FRAMES)
-        self._image_block = FrameBlock(rec, size=_IMAGE_BLOCK_FRAMES)
+        # Both start with one frame and double: a live viewer gets frame 0 whole (images and
+        # overlays) at once, then ever larger blocks.
+        self._block = FrameBlock(rec, size=_BLOCK_FRAMES, first=1)
+        self._image_block = FrameBlock(rec, size=_IMAGE_BLOCK_FRAMES, first=1)
         self._styled_paths: set[str] = set()
         #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
         self.corners_tip = HAND_CUBE_CORNERS_TIP if info is None else info.hand_cube_tip
@@ -338,11 +340,12 @@ class SequenceLogger:
         self._prev_paths = self._paths
         self.summary.add(scene)
         self.frames_logged += 1
-        if self._scalars.pending >= _SCALAR_BATCH:
-            self._scalars.flush()
-        if len(self._block.frames) >= self._block.size:
+        if self._block.full:
             self._block.flush()
-        if len(self._image_block.frames) >= self._image_block.size:
+            self._scalars.flush()
+        elif self._scalars.pending >= _SCALAR_BATCH:
+            self._scalars.flush()
+        if self._image_block.full:
             self._image_block.flush()
             # Back-pressure: the SDK queues logged data for its writer without bound, so a
             # long sequence would pile up in memory faster than the sink drains it.
@@ -627,6 +630,7 @@ def log_sequence(
     info: SequenceInfo | None = None,
     rectify: bool = True,
     image_format: str = "source",
+    jpeg_quality: int = 95,
 ) -> ErrorSummary:
     """Logs a whole sequence, streaming ``frames`` one at a time.
 
@@ -638,12 +642,21 @@ def log_sequence(
         info: sequence metadata for the text panel.
         rectify: also log the rectified pinhole view of cam0.
         image_format: ``source``, ``jpeg``, ``png`` or ``raw`` (see ``SequenceLogger``).
+        jpeg_quality: 1..100, for ``jpeg``.
 
     Returns:
         The error summary.
     """
-    logger = SequenceLogger(rec, rig, sources, info, rectify=rectify, image_format=image_format)
-    logger.log_static()
-    for frame in frames:
+    logger = SequenceLogger(
+        rec, rig, sources, info, rectify=rectify, image_format=image_format,
+        jpeg_quality=jpeg_quality,
+    )  # fmt: skip
+    for k, frame in enumerate(frames):
         logger.log_frame(frame)
+        if k == 0:
+            # Static data (3D scene furniture, series styles, text pages) after frame 0: a
+            # live viewer shows the first frame with its overlays before it ingests the rest.
+            logger.log_static()
+    if logger.frames_logged == 0:
+        logger.log_static()
     return logger.finish()

@@ -28,7 +28,15 @@ from inspector.errors import InputError
 
 from .net import check_port_free, free_port, has_display
 
-__all__ = ["WebViewer", "check_port_free", "connect", "has_display", "start_web_viewer"]
+__all__ = [
+    "LaunchingWebViewer",
+    "WebViewer",
+    "check_port_free",
+    "connect",
+    "has_display",
+    "launch_web_viewer",
+    "start_web_viewer",
+]
 
 log = logging.getLogger(__name__)
 
@@ -96,23 +104,62 @@ def _wait_listening(host: str, port: int, proc: subprocess.Popen[bytes], timeout
     raise InputError(f"the Rerun web viewer did not start listening on {host}:{port}")
 
 
-def start_web_viewer(
+@dataclass
+class LaunchingWebViewer:
+    """A ``rerun --serve-web`` process that has been started but may not listen yet.
+
+    ``wait_ready`` waits for both ports and returns the `WebViewer`; ``close`` (or leaving the
+    ``with`` block) stops the process whether or not it came up.
+    """
+
+    host: str
+    web_port: int
+    grpc_port: int
+    process: subprocess.Popen[bytes]
+
+    def wait_ready(self, timeout_s: float = 20.0) -> WebViewer:
+        """Waits until the server listens on both ports.
+
+        Raises:
+            InputError: the server exited or did not listen within ``timeout_s``.
+        """
+        viewer = WebViewer(url="", grpc_url="", process=self.process)
+        try:
+            _wait_listening(self.host, self.grpc_port, self.process, timeout_s)
+            _wait_listening(self.host, self.web_port, self.process, timeout_s)
+        except BaseException:
+            viewer.close()
+            raise
+        shown = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
+        grpc_url = f"rerun+http://{shown}:{self.grpc_port}/proxy"
+        viewer.url = f"http://{shown}:{self.web_port}/?url={quote(grpc_url, safe='')}"
+        viewer.grpc_url = grpc_url
+        return viewer
+
+    def close(self) -> None:
+        WebViewer(url="", grpc_url="", process=self.process).close()
+
+    def __enter__(self) -> LaunchingWebViewer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def launch_web_viewer(
     *,
     host: str = "127.0.0.1",
     web_port: int = 9090,
     grpc_port: int = 0,
     memory_limit: str = "2GiB",
-) -> WebViewer:
-    """Starts the Rerun web viewer bound to ``host`` and returns its URLs.
+) -> LaunchingWebViewer:
+    """Starts the Rerun web viewer bound to ``host`` without waiting for it to listen.
 
-    Args:
-        host: interface to bind (loopback unless explicitly widened).
-        web_port: HTTP port of the viewer page (0 picks a free one).
-        grpc_port: port of the gRPC proxy the SDK logs to (0 picks a free one).
-        memory_limit: how much the proxy buffers for late-joining browsers.
+    The viewer binary takes a second or more to come up: start it, do other work (open and
+    check the inputs), then `LaunchingWebViewer.wait_ready`. Arguments as `start_web_viewer`.
 
     Raises:
-        InputError: a port is in use, or the server does not start.
+        InputError: a port is in use.
     """
     check_port_free(host, web_port, what="--port")
     web_port = web_port or free_port(host)
@@ -135,18 +182,31 @@ def start_web_viewer(
     proc = subprocess.Popen(
         cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
     )
-    viewer = WebViewer(url="", grpc_url="", process=proc)
-    try:
-        _wait_listening(host, grpc_port, proc, 20.0)
-        _wait_listening(host, web_port, proc, 20.0)
-    except BaseException:
-        viewer.close()
-        raise
-    shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
-    grpc_url = f"rerun+http://{shown}:{grpc_port}/proxy"
-    url = f"http://{shown}:{web_port}/?url={quote(grpc_url, safe='')}"
-    viewer.url, viewer.grpc_url = url, grpc_url
-    return viewer
+    return LaunchingWebViewer(host, web_port, grpc_port, proc)
+
+
+def start_web_viewer(
+    *,
+    host: str = "127.0.0.1",
+    web_port: int = 9090,
+    grpc_port: int = 0,
+    memory_limit: str = "2GiB",
+) -> WebViewer:
+    """Starts the Rerun web viewer bound to ``host`` and returns its URLs.
+
+    Args:
+        host: interface to bind (loopback unless explicitly widened).
+        web_port: HTTP port of the viewer page (0 picks a free one).
+        grpc_port: port of the gRPC proxy the SDK logs to (0 picks a free one).
+        memory_limit: how much the proxy buffers for late-joining browsers.
+
+    Raises:
+        InputError: a port is in use, or the server does not start.
+    """
+    launching = launch_web_viewer(
+        host=host, web_port=web_port, grpc_port=grpc_port, memory_limit=memory_limit
+    )
+    return launching.wait_ready()
 
 
 def connect(rec: rr.RecordingStream, viewer: WebViewer, blueprint: rrb.Blueprint) -> None:
