@@ -1,4 +1,4 @@
-"""Benchmark of ``inspector demo --web``: seconds until headless Chromium shows a frame with overlays.
+"""Benchmark of ``inspector demo --web``: seconds until Chromium shows a frame with overlays.
 
 Measured the way a user meets it: the clock starts when the command starts and stops at the first
 screenshot in which the cam0 view shows the image with the ground truth's overlay
