@@ -21,6 +21,7 @@ import argparse
 import os
 import platform
 import re
+import signal
 import statistics
 import subprocess
 import sys
@@ -42,6 +43,8 @@ def floor_main(port: int) -> None:
     from inspector.views.rerun_blueprint import default_blueprint
     from inspector.views.style import GT_STYLE
 
+    # SIGTERM (run_once stopping it) must reach the finally below, which stops the viewer.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     viewer = rerun_sinks.start_web_viewer(web_port=port)
     rec = rr.RecordingStream("hmd-inspector")
     rerun_sinks.connect(rec, viewer, default_blueprint(()))

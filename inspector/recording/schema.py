@@ -47,6 +47,8 @@ FORMAT_MAJOR = 1
 
 #: File kinds (metadata ``hmd_inspector.kind``).
 KINDS = ("raw", "labelled", "calibration", "predictions", "audit")
+#: Kinds whose files are sequences of camera frames (``/cam0/image``, ``/cam1/image``).
+FRAME_KINDS = ("raw", "labelled")
 
 #: MCAP metadata record names.
 META_HMD = "hmd_inspector"

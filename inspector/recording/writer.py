@@ -220,6 +220,7 @@ class SequenceWriter:
         self._static_written = rig is None
         self._num_frames = 0
         self._last_frame_ns = -1
+        self._last_log_ns = -1
         self._messages = 0
         self._last_flush = time.monotonic()
         self._chunk_bytes = 0
@@ -273,7 +274,9 @@ class SequenceWriter:
                 return
             try:
                 with self._io():
-                    self._ensure_static(0 if self._last_frame_ns < 0 else self._last_frame_ns)
+                    # A sequence that got no camera frame: its once-only topics at its last
+                    # message (a file of other kinds has them at its first).
+                    self._ensure_static(max(self._last_frame_ns, self._last_log_ns, 0))
                     self._mcap.finish()
                     self._fh.flush()
                     self._closed = True
@@ -443,6 +446,7 @@ class SequenceWriter:
                 self._chunk_lo, self._chunk_hi = min(self._chunk_lo, ts), max(self._chunk_hi, ts)
             self._chunk_bytes += len(data) + _MSG_OVERHEAD
             self._messages += 1
+            self._last_log_ns = max(self._last_log_ns, ts)
             if self._chunk_bytes > self._chunk_size:
                 self._flush_chunk()
 
@@ -458,8 +462,20 @@ class SequenceWriter:
             with self._io():
                 self._flush_chunk()
 
+    def _ensure_static_before(self, ts: int) -> None:
+        """Before a message other than a camera frame: the once-only topics of a file without
+        camera frames go at its first message; a sequence's wait for its first frame."""
+        if self.kind not in s.FRAME_KINDS:
+            self._ensure_static(ts)
+
     def _ensure_static(self, ts: int) -> None:
-        """Writes the rig's Foxglove calibration and /tf_static, once, at the first timestamp."""
+        """Writes the rig's Foxglove calibration and /tf_static, once, at timestamp ``ts``.
+
+        In a sequence (``raw``, ``labelled``) that is the first camera frame's timestamp (format
+        1.3): logged at the first message of the file, they would sit at the start of the
+        calibration captures, tens of seconds before the sequence, and a plain MCAP viewer
+        (Rerun, Foxglove) would open on a timeline that is mostly empty.
+        """
         if self._static_written:
             return
         self._static_written = True
@@ -559,7 +575,7 @@ class SequenceWriter:
         payload = data.SerializeToString()
         with _signals.busy():
             self._check_open(topic)
-            self._ensure_static(ts)
+            self._ensure_static_before(ts)
             self._add(self._proto_channel(topic, CompressedImage), ts, payload)
             self._maybe_flush()
 
@@ -577,7 +593,7 @@ class SequenceWriter:
         payload = m.pose_message(ts, T, frame_id).SerializeToString()
         with _signals.busy():
             self._check_open(topic)
-            self._ensure_static(ts)
+            self._ensure_static_before(ts)
             self._add(self._proto_channel(topic, PoseInFrame), ts, payload)
             self._maybe_flush()
 
@@ -601,7 +617,7 @@ class SequenceWriter:
         payload = m.transforms_message(ts, checked).SerializeToString()
         with _signals.busy():
             self._check_open(topic)
-            self._ensure_static(ts)
+            self._ensure_static_before(ts)
             self._add(self._proto_channel(topic, FrameTransforms), ts, payload)
             self._maybe_flush()
 
@@ -630,7 +646,7 @@ class SequenceWriter:
         payload = msg.SerializeToString()
         with _signals.busy():
             self._check_open(topic)
-            self._ensure_static(ts)
+            self._ensure_static_before(ts)
             self._add(self._proto_channel(topic, ImageAnnotations), ts, payload)
             self._maybe_flush()
 
@@ -671,7 +687,7 @@ class SequenceWriter:
             raise self._json_error(topic, ts, obj, exc) from None
         with _signals.busy():
             self._check_open(topic)
-            self._ensure_static(ts)
+            self._ensure_static_before(ts)
             cid = self._channel(topic, js.name, "jsonschema", js.encode(), "json")
             self._add(cid, ts, payload.encode())
             self._maybe_flush()
@@ -743,7 +759,7 @@ class SequenceWriter:
                 )
         pending = iter(interleave)
         nxt = next(pending, None)
-        if cmap and not self._static_written:
+        if cmap and not self._static_written and self.kind not in s.FRAME_KINDS:
             stats = getattr(src, "statistics", None)
             with _signals.busy():
                 self._ensure_static(int(stats.message_start_time) if stats else 0)
@@ -755,6 +771,8 @@ class SequenceWriter:
                 nxt = next(pending, None)
             with _signals.busy():
                 self._check_open()
+                if msg.channel_id in cam0 and not self._static_written:
+                    self._ensure_static(msg.log_time)
                 self._add(
                     cmap[msg.channel_id], msg.log_time, msg.data, msg.publish_time, msg.sequence
                 )
