@@ -132,7 +132,11 @@ class LaunchingWebViewer:
             raise
         shown = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
         grpc_url = f"rerun+http://{shown}:{self.grpc_port}/proxy"
-        viewer.url = f"http://{shown}:{self.web_port}/?url={quote(grpc_url, safe='')}"
+        # hide_welcome_screen: data is on its way, so the viewer skips its welcome page (which
+        # also fetches the examples' list from the internet) and opens on the recording.
+        viewer.url = (
+            f"http://{shown}:{self.web_port}/?url={quote(grpc_url, safe='')}&hide_welcome_screen"
+        )
         viewer.grpc_url = grpc_url
         return viewer
 
