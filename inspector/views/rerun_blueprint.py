@@ -119,6 +119,6 @@ def default_blueprint(
             lanes,
             row_shares=[3, 3, 1],
         ),
-        rrb.TimePanel(expanded=True),
+        rrb.TimePanel(expanded=True, play_state="paused"),
         collapse_panels=False,
     )

@@ -9,6 +9,7 @@ nothing, so an overlay disappears instead of lingering at its last value).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -76,13 +77,28 @@ class FrameBlock:
         self.frames.append(int(frame))
         self.times_ns.append(int(time_ns))
 
-    def add(self, path: str, archetype: rr.AsComponents) -> None:
-        """Adds an archetype to the current frame's row of ``path``."""
+    def add(
+        self,
+        path: str,
+        archetype: rr.AsComponents,
+        *,
+        extra: Sequence[rr.DescribedComponentBatch] = (),
+    ) -> None:
+        """Adds an archetype to the current frame's row of ``path``.
+
+        Args:
+            path: entity path.
+            archetype: the frame's data.
+            extra: more component batches for the same row (an entity's constant style: sent
+                with its data, in the same chunk, rather than as a static chunk of its own: a
+                live viewer takes in one message per entity instead of two); the archetype's
+                own components win over them.
+        """
         if not self.frames:
             raise RuntimeError("start_frame() first")
         ent = self.entities.setdefault(path, _Entity())
         row = ent.rows.setdefault(len(self.frames) - 1, {})
-        for batch in archetype.as_component_batches():
+        for batch in [*extra, *archetype.as_component_batches()]:
             desc = batch.component_descriptor()
             key = desc.component
             arr = batch.as_arrow_array()

@@ -191,7 +191,8 @@ class SequenceLogger:
         # overlays) at once, then ever larger blocks.
         self._block = FrameBlock(rec, size=_BLOCK_FRAMES, first=1)
         self._image_block = FrameBlock(rec, size=_IMAGE_BLOCK_FRAMES, first=1)
-        self._styled_paths: set[str] = set()
+        #: per entity, its constant style's component batches (`_styled`).
+        self._styles: dict[str, list[rr.DescribedComponentBatch]] = {}
         #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
         self.corners_tip = HAND_CUBE_CORNERS_TIP if info is None else info.hand_cube_tip
         self._hand_cube = rr.LineStrips3D(
@@ -284,7 +285,7 @@ class SequenceLogger:
 
     def _log(self, path: str, entity: rr.AsComponents) -> None:
         """Per-frame data, sent in columns per block (absent next frame = drawn no more)."""
-        self._block.add(path, entity)
+        self._block.add(path, entity, extra=self._styles.get(path, ()))
 
     def _log_image(self, path: str, entity: rr.AsComponents) -> None:
         self._image_block.add(path, entity)
@@ -340,13 +341,15 @@ class SequenceLogger:
         self._prev_paths = self._paths
         self.summary.add(scene)
         self.frames_logged += 1
+        images_due = self._image_block.full
+        if images_due:  # images before overlays: a live viewer draws the frame, then on it
+            self._image_block.flush()
         if self._block.full:
             self._block.flush()
             self._scalars.flush()
         elif self._scalars.pending >= _SCALAR_BATCH:
             self._scalars.flush()
-        if self._image_block.full:
-            self._image_block.flush()
+        if images_due:
             # Back-pressure: the SDK queues logged data for its writer without bound, so a
             # long sequence would pile up in memory faster than the sink drains it.
             self.rec.flush()
@@ -394,10 +397,9 @@ class SequenceLogger:
                     )
 
     def _styled(self, path: str, arch: type, **style: object) -> None:
-        """Logs an entity's constant style (colour, radius, draw order) once, as static."""
-        if path not in self._styled_paths:
-            self._styled_paths.add(path)
-            self.rec.log(path, arch.from_fields(**style), static=True)
+        """Sets an entity's constant style (colour, radius, draw order), sent with its rows."""
+        if path not in self._styles:
+            self._styles[path] = list(arch.from_fields(**style).as_component_batches())
 
     def _log_overlay(self, base: str, ov: Overlay2D, *, with_cube: bool) -> None:
         color = _rgb(ov.style.color)
