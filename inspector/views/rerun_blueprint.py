@@ -119,6 +119,8 @@ def default_blueprint(
             lanes,
             row_shares=[3, 3, 1],
         ),
+        # Paused: a live viewer stays on the first frame while the rest streams in (following
+        # the stream would run it through frames as they arrive).
         rrb.TimePanel(expanded=True, play_state="paused"),
         collapse_panels=False,
     )
