@@ -189,9 +189,12 @@ class SequenceLogger:
         self.remap: PinholeRemap | None = pinhole_view(rig.cam0) if rectify else None
         self.summary = ErrorSummary(image_size=(int(rig.cam0.width), int(rig.cam0.height)))
         self._scalars = _ScalarBuffer(rec)
-        self._block = FrameBlock(rec, size=_BLOCK_FRAMES)
-        self._image_block = FrameBlock(rec, size=_IMAGE_BLOCK_FRAMES)
-        self._styled_paths: set[str] = set()
+        # Both start with one frame and double: a live viewer gets frame 0 whole (images and
+        # overlays) at once, then ever larger blocks.
+        self._block = FrameBlock(rec, size=_BLOCK_FRAMES, first=1)
+        self._image_block = FrameBlock(rec, size=_IMAGE_BLOCK_FRAMES, first=1)
+        #: per entity, its constant style's component batches (`_styled`).
+        self._styles: dict[str, list[rr.DescribedComponentBatch]] = {}
         #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
         self.corners_tip = HAND_CUBE_CORNERS_TIP if info is None else info.hand_cube_tip
         self._hand_cube = rr.LineStrips3D(
@@ -284,7 +287,7 @@ class SequenceLogger:
 
     def _log(self, path: str, entity: rr.AsComponents) -> None:
         """Per-frame data, sent in columns per block (absent next frame = drawn no more)."""
-        self._block.add(path, entity)
+        self._block.add(path, entity, extra=self._styles.get(path, ()))
 
     def _log_image(self, path: str, entity: rr.AsComponents) -> None:
         self._image_block.add(path, entity)
@@ -340,12 +343,15 @@ class SequenceLogger:
         self._prev_paths = self._paths
         self.summary.add(scene)
         self.frames_logged += 1
-        if self._scalars.pending >= _SCALAR_BATCH:
-            self._scalars.flush()
-        if len(self._block.frames) >= self._block.size:
-            self._block.flush()
-        if len(self._image_block.frames) >= self._image_block.size:
+        images_due = self._image_block.full
+        if images_due:  # images before overlays: a live viewer draws the frame, then on it
             self._image_block.flush()
+        if self._block.full:
+            self._block.flush()
+            self._scalars.flush()
+        elif self._scalars.pending >= _SCALAR_BATCH:
+            self._scalars.flush()
+        if images_due:
             # Back-pressure: the SDK queues logged data for its writer without bound, so a
             # long sequence would pile up in memory faster than the sink drains it.
             self.rec.flush()
@@ -393,10 +399,9 @@ class SequenceLogger:
                     )
 
     def _styled(self, path: str, arch: type, **style: object) -> None:
-        """Logs an entity's constant style (colour, radius, draw order) once, as static."""
-        if path not in self._styled_paths:
-            self._styled_paths.add(path)
-            self.rec.log(path, arch.from_fields(**style), static=True)
+        """Sets an entity's constant style (colour, radius, draw order), sent with its rows."""
+        if path not in self._styles:
+            self._styles[path] = list(arch.from_fields(**style).as_component_batches())
 
     def _log_overlay(self, base: str, ov: Overlay2D, *, with_cube: bool) -> None:
         color = _rgb(ov.style.color)
@@ -631,6 +636,7 @@ def log_sequence(
     info: SequenceInfo | None = None,
     rectify: bool = True,
     image_format: str = "source",
+    jpeg_quality: int = 95,
 ) -> ErrorSummary:
     """Logs a whole sequence, streaming ``frames`` one at a time.
 
@@ -642,12 +648,21 @@ def log_sequence(
         info: sequence metadata for the text panel.
         rectify: also log the rectified pinhole view of cam0.
         image_format: ``source``, ``jpeg``, ``png`` or ``raw`` (see ``SequenceLogger``).
+        jpeg_quality: 1..100, for ``jpeg``.
 
     Returns:
         The error summary.
     """
-    logger = SequenceLogger(rec, rig, sources, info, rectify=rectify, image_format=image_format)
-    logger.log_static()
-    for frame in frames:
+    logger = SequenceLogger(
+        rec, rig, sources, info, rectify=rectify, image_format=image_format,
+        jpeg_quality=jpeg_quality,
+    )  # fmt: skip
+    for k, frame in enumerate(frames):
         logger.log_frame(frame)
+        if k == 0:
+            # Static data (3D scene furniture, series styles, text pages) after frame 0: a
+            # live viewer shows the first frame with its overlays before it ingests the rest.
+            logger.log_static()
+    if logger.frames_logged == 0:
+        logger.log_static()
     return logger.finish()
