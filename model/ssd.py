@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import NamedTuple, cast
 
 import torch
 from torch import Tensor, nn
@@ -53,6 +54,7 @@ class SSDAFHead(nn.Module):
         for c, a in zip(in_channels, boxes_per_location, strict=True):
             last = nn.Conv2d(c, a * outputs_per_box, 1)
             nn.init.normal_(last.weight, std=0.01)
+            assert last.bias is not None, "Conv2d is built with a bias"
             nn.init.constant_(last.bias, bias_init)
             self.layers.append(
                 nn.Sequential(
@@ -91,6 +93,9 @@ class SSDAF(nn.Module):
     ``forward(images)`` takes (B, in_channels, H, W) float32 in [0, 1] and returns ``SSDAFOutput``.
     """
 
+    #: (A, 4) float32 default boxes (cx, cy, w, h), pixels of the network input; a buffer.
+    anchors: Tensor
+
     def __init__(
         self,
         backbone: nn.Module,
@@ -111,12 +116,14 @@ class SSDAF(nn.Module):
         backbone.eval()  # BatchNorm cannot run on a 1x1 map of one sample in training mode
         with torch.no_grad():
             shapes = [
-                tuple(f.shape[-2:]) for f in backbone(torch.zeros(1, in_channels, *image_size))
+                (int(f.shape[-2]), int(f.shape[-1]))
+                for f in backbone(torch.zeros(1, in_channels, *image_size))
             ]
         backbone.train(was_training)
-        self.feature_shapes: list[tuple[int, int]] = shapes  # type: ignore[assignment]
+        self.feature_shapes: list[tuple[int, int]] = shapes
         bpl = anchor_generator.config.boxes_per_location()
-        chans = list(backbone.out_channels)  # type: ignore[arg-type]
+        # The backbone's contract (Args above); nn.Module's type knows no out_channels.
+        chans = [int(c) for c in cast("Sequence[int]", backbone.out_channels)]
         self.bbox_head = SSDAFHead(chans, bpl, 4)
         self.cls_head = SSDAFHead(
             chans, bpl, 1, bias_init=-math.log((1 - prior_probability) / prior_probability)

@@ -196,7 +196,8 @@ def train(
         log.info("resumed %s at step %d", last, step)
     batches = _sampler(frames, cfg, parts.stereo, rng)
     # channels_last: depthwise convolutions run ~1.6x faster on CPU in NHWC (measured).
-    model.to(memory_format=torch.channels_last)
+    # The stub lists no memory_format overload of Module.to; torch documents and accepts it.
+    model.to(memory_format=torch.channels_last)  # pyright: ignore[reportCallIssue]
     model.train()
 
     def state() -> dict[str, Any]:

@@ -16,6 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from torch import Tensor
+
 from inspector.errors import ModelError
 
 from .anchors import AnchorConfig, DefaultBoxGenerator
@@ -119,7 +121,8 @@ class SSDAFParts:
     postprocess: PostProcessor
 
     @property
-    def anchors(self):  # noqa: ANN201 - a Tensor
+    def anchors(self) -> Tensor:
+        """(A, 4) float32 default boxes (cx, cy, w, h), pixels of the network input."""
         return self.model.anchors
 
     @property

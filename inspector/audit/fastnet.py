@@ -49,6 +49,7 @@ def audit_network(model: nn.Module) -> nn.Module:
                 mod._modules[b] = nn.Identity()
     for p in m.parameters():
         p.requires_grad_(False)
+    # The stub lists no memory_format overload of Module.to; torch documents and accepts it.
     return m.to(memory_format=torch.channels_last)  # pyright: ignore[reportCallIssue]
 
 

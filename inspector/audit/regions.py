@@ -132,7 +132,8 @@ def null_region(
     """
     h, w = surface.shape
     vv, uu = np.mgrid[0:h, 0:w]
-    near = (uu - float(tip_uv[0])) ** 2 + (vv - float(tip_uv[1])) ** 2 <= near_px * near_px
+    tip_u, tip_v = np.asarray(tip_uv, np.float64).reshape(2)
+    near = (uu - tip_u) ** 2 + (vv - tip_v) ** 2 <= near_px * near_px
     forbidden = np.zeros((h, w), bool)
     if marker_disks is not None and len(marker_disks.radii_px):
         forbidden |= marker_disks.mask(h, w)
@@ -201,7 +202,8 @@ def sample_disk_sets(
     ring = None
     if tip_uv is not None and distance_px is not None:
         vv, uu = np.mgrid[0 : allowed.shape[0], 0 : allowed.shape[1]]
-        ring = np.hypot(uu - float(tip_uv[0]), vv - float(tip_uv[1]))
+        tip_u, tip_v = np.asarray(tip_uv, np.float64).reshape(2)
+        ring = np.hypot(uu - tip_u, vv - tip_v)
         bands = np.asarray(distance_px, np.float64).reshape(-1, 2)
     cand_cache: dict[int, NDArray[np.int64]] = {}
     for _ in range(count):

@@ -136,7 +136,7 @@ def default_theta_max(
     return min(theta_cover + COVER_MARGIN_RAD, theta_slope)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Fisheye624Camera(FisheyeBase):
     """Fisheye624 camera (module docstring has the equations). Implements
     ``camera_model.CameraModel``.
@@ -159,47 +159,60 @@ class Fisheye624Camera(FisheyeBase):
     fy: float
     cx: float
     cy: float
-    k: Sequence[float]  # stored as tuples by __post_init__
-    p: Sequence[float]
-    s: Sequence[float]
-    theta_max: float | None = None  # resolved to a float by __post_init__
+    k: tuple[float, ...]
+    p: tuple[float, ...]
+    s: tuple[float, ...]
+    theta_max: float
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     #: The ``model`` name of ``to_dict``, of the calibration record and of the Foxglove
     #: ``CameraCalibration.distortion_model`` (a project name: Foxglove has no Fisheye624).
     model = "fisheye624"
 
-    def __post_init__(self) -> None:
-        check_common(self.width, self.height, self.fx, self.fy, self.cx, self.cy, "")
-        for name, n in (("k", 6), ("p", 2), ("s", 4)):
-            vals = tuple(float(v) for v in np.asarray(getattr(self, name), np.float64).ravel())
+    # An explicit __init__ (dataclass(init=False)): it takes k, p, s as any sequence and
+    # theta_max=None, and stores tuples and a float, so the attributes have one type each.
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        k: Sequence[float],
+        p: Sequence[float],
+        s: Sequence[float],
+        theta_max: float | None = None,
+    ) -> None:
+        check_common(width, height, fx, fy, cx, cy, "")
+        set_ = object.__setattr__
+        intrinsics = {"width": width, "height": height, "fx": fx, "fy": fy, "cx": cx, "cy": cy}
+        for name, value in intrinsics.items():
+            set_(self, name, value)
+        set_(self, "_cache", {})
+        for name, coeffs, n in (("k", k, 6), ("p", p, 2), ("s", s, 4)):
+            vals = tuple(float(v) for v in np.asarray(coeffs, np.float64).ravel())
             if len(vals) != n:
                 raise CameraModelError(f"expected {n} coefficients, got {len(vals)}", field=name)
             if not all(np.isfinite(vals)):
                 raise CameraModelError(f"coefficients must be finite, got {vals}", field=name)
-            object.__setattr__(self, name, vals)
+            set_(self, name, vals)
         normalise_intrinsics(self)
-        if self.theta_max is None:
-            tm = default_theta_max(
+        if theta_max is None:
+            theta_max = default_theta_max(
                 self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.k, self.p, self.s
             )
-            object.__setattr__(self, "theta_max", tm)
+        set_(self, "theta_max", theta_max)
         # The radial part checks theta_max's range and the polynomial's monotonicity.
-        object.__setattr__(self, "_radial", self._radial_camera())
+        set_(self, "_radial", self._radial_camera())
         self._check_no_fold()
-
-    @property
-    def theta_max_rad(self) -> float:
-        """``theta_max`` as resolved by ``__post_init__`` (radians)."""
-        assert self.theta_max is not None
-        return float(self.theta_max)
 
     # ---------------------------------------------------------------------------------------
     # Construction helpers
 
     def _radial_camera(self) -> FisheyeCamera:
         return FisheyeCamera(
-            self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.k, self.theta_max_rad
+            self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.k, self.theta_max
         )
 
     @cached_property
@@ -208,7 +221,7 @@ class Fisheye624Camera(FisheyeBase):
         return self._radial_camera()
 
     def _check_no_fold(self) -> None:
-        theta = np.linspace(0.0, self.theta_max_rad, 96)
+        theta = np.linspace(0.0, self.theta_max, 96)
         phi = np.linspace(-np.pi, np.pi, 97)
         td = self._radial._theta_d(theta)[:, None]
         a, b, c, d = _distort_jacobian(td * np.cos(phi), td * np.sin(phi), self.p, self.s)
@@ -406,7 +419,7 @@ class Fisheye624Camera(FisheyeBase):
         return (
             f"{self.model} {self.width}x{self.height}, f=({self.fx:.3f}, {self.fy:.3f}) px, "
             f"c=({self.cx:.3f}, {self.cy:.3f}) px, k=[{fmt(self.k)}], p=[{fmt(self.p)}], "
-            f"s=[{fmt(self.s)}], theta_max {np.degrees(self.theta_max_rad):.1f} deg"
+            f"s=[{fmt(self.s)}], theta_max {np.degrees(self.theta_max):.1f} deg"
         )
 
     @classmethod
