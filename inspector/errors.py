@@ -6,6 +6,7 @@ expected, so a person can fix the input without reading a traceback.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 
@@ -16,7 +17,7 @@ class InspectorError(Exception):
         self,
         message: str,
         *,
-        path: str | Path | None = None,
+        path: str | os.PathLike[str] | None = None,
         topic: str | None = None,
         field: str | None = None,
         frame: int | None = None,

@@ -159,7 +159,8 @@ class UVZCoder(FieldComponent):
 
     def field_names(self) -> list[str | None]:
         c = self.cam
-        return [f"t_u{c}", f"t_v{c}"] + ([f"t_z{c}"] if self.with_z else [])
+        names: list[str | None] = [f"t_u{c}", f"t_v{c}"]
+        return names + [f"t_z{c}"] if self.with_z else names
 
     def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
         uv = targets["tip_uv"][:, self.cam]

@@ -150,7 +150,11 @@ def evaluate_detections(
     det: dict[str, Any] = {}
     for t in IOU_THRESHOLDS:
         o = paper_precision(has_gt, score, iou, t_iou=t)
-        ds = np.concatenate([np.full(len(d), i) for i, d in enumerate(dets)]) if n else np.zeros(0)
+        ds = (
+            np.concatenate([np.full(len(d), i, np.int64) for i, d in enumerate(dets)])
+            if n
+            else np.zeros(0, np.int64)
+        )
         dsc = np.concatenate([d.scores.numpy() for d in dets]) if n else np.zeros(0)
         di = np.concatenate(per_iou) if n else np.zeros(0)
         ap = average_precision(ds, dsc, di, int(has_gt.sum()), t_iou=t)

@@ -116,7 +116,8 @@ class OnnxRuntime:
         self.config = json.loads(meta["hmd_ssdaf_config"]) if "hmd_ssdaf_config" in meta else None
 
     def run_numpy(self, images: np.ndarray) -> list[np.ndarray]:
-        return self.session.run(OUTPUT_NAMES, {"images": np.ascontiguousarray(images, np.float32)})
+        outs = self.session.run(OUTPUT_NAMES, {"images": np.ascontiguousarray(images, np.float32)})
+        return [np.asarray(o) for o in outs]  # the graph's outputs are dense tensors
 
     def __call__(self, images: torch.Tensor) -> SSDAFOutput:
         outs = self.run_numpy(images.detach().cpu().numpy())

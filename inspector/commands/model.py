@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 from inspector.errors import InputError
@@ -159,7 +160,7 @@ def _train(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         seed=args.seed,
     )
-    on_scalars = None
+    on_scalars: Callable[[int, dict[str, float]], None] | None = None
     rrd = None
     if args.rerun is not None:
         import rerun as rr
@@ -171,9 +172,11 @@ def _train(args: argparse.Namespace) -> int:
         rrd = RrdOutput(rec, args.rerun, inputs=[*args.data, args.manifest, args.init])
         logger = RerunScalarLogger(rec)
 
-        def on_scalars(step: int, scalars: dict[str, float]) -> None:
+        def log_scalars(step: int, scalars: dict[str, float]) -> None:
             rrd.check()  # a full disk stops the run here, checkpointed, with one line
             logger(step, scalars)
+
+        on_scalars = log_scalars
 
     if args.no_resume and (args.out / "last.pt").exists():
         (args.out / "last.pt").unlink()

@@ -14,6 +14,7 @@ on the rectified x axis, so corresponding points share an image row and disparit
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -35,6 +36,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+#: An image OpenCV can remap: (H, W) or (H, W, C), integer or floating dtype.
+ImageArray = NDArray[np.integer[Any] | np.floating[Any]]
 
 
 def remap_tables(
@@ -63,15 +66,15 @@ def remap_tables(
 
 
 def rectify_image(
-    image: NDArray[np.generic],
+    image: ImageArray,
     map_x: NDArray[np.float32],
     map_y: NDArray[np.float32],
     *,
     interpolation: int = cv2.INTER_LINEAR,
     border_value: float = 0.0,
-) -> NDArray[np.generic]:
+) -> ImageArray:
     """Applies remap tables to an image (H, W) or (H, W, C) of any dtype cv2 accepts."""
-    return cv2.remap(
+    out = cv2.remap(
         np.ascontiguousarray(image),
         map_x,
         map_y,
@@ -79,6 +82,7 @@ def rectify_image(
         borderMode=cv2.BORDER_CONSTANT,
         borderValue=border_value,
     )
+    return np.asarray(out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,14 +112,22 @@ class PinholeRemap:
         """(height, width) bool: view pixels that see inside the fisheye image."""
         return self.map_x >= -0.5
 
-    def apply(self, image: NDArray[np.generic], **kwargs: float | int) -> NDArray[np.generic]:
+    def apply(
+        self,
+        image: ImageArray,
+        *,
+        interpolation: int = cv2.INTER_LINEAR,
+        border_value: float = 0.0,
+    ) -> ImageArray:
         """Resamples a fisheye image of ``fisheye.size`` into the view (``rectify_image`` args)."""
         if image.shape[:2] != (self.fisheye.height, self.fisheye.width):
             raise ValueError(
                 f"image: expected {self.fisheye.height}x{self.fisheye.width} (HxW), "
                 f"got {image.shape[0]}x{image.shape[1]}"
             )
-        return rectify_image(image, self.map_x, self.map_y, **kwargs)  # type: ignore[arg-type]
+        return rectify_image(
+            image, self.map_x, self.map_y, interpolation=interpolation, border_value=border_value
+        )
 
     def points_to_view(self, points_cam: ArrayLike) -> FloatArray:
         """(..., 3) points in the fisheye camera frame to the view frame (same units)."""
@@ -202,9 +214,7 @@ class StereoRectification:
         """The shared pinhole intrinsics of both rectified views."""
         return self.left.pinhole
 
-    def rectify(
-        self, image0: NDArray[np.generic], image1: NDArray[np.generic]
-    ) -> tuple[NDArray[np.generic], NDArray[np.generic]]:
+    def rectify(self, image0: ImageArray, image1: ImageArray) -> tuple[ImageArray, ImageArray]:
         """Rectifies a (cam0, cam1) image pair: corresponding points then share a row."""
         return self.left.apply(image0), self.right.apply(image1)
 

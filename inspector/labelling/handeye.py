@@ -190,11 +190,12 @@ def solve_hand_eye(
     scores: dict[str, float] = {}
     for name, flag in methods.items():
         try:
+            # One 3x3 / 3x1 array per pose: the sequences of matrices cv2's signature names.
             R, t = cv2.calibrateHandEye(
-                T_vh[:, :3, :3],
-                T_vh[:, :3, 3].reshape(-1, 3, 1),
-                T_ct[:, :3, :3],
-                T_ct[:, :3, 3].reshape(-1, 3, 1),
+                list(T_vh[:, :3, :3]),
+                list(T_vh[:, :3, 3].reshape(-1, 3, 1)),
+                list(T_ct[:, :3, :3]),
+                list(T_ct[:, :3, 3].reshape(-1, 3, 1)),
                 method=flag,
             )
         except cv2.error:

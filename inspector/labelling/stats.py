@@ -28,7 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from inspector.errors import RecordingError
-from inspector.geometry.transforms import se3_apply, ypr_from_R
+from inspector.geometry.camera_model import CameraModel
+from inspector.geometry.transforms import FloatArray, se3_apply, ypr_from_R
 from inspector.recording.records import FrameLabel
 
 from .cleaning import REASONS
@@ -74,7 +75,7 @@ class DatasetStats:
 
     width: int = 640
     height: int = 480
-    heatmaps: NDArray[np.uint32] = field(default=None)  # type: ignore[assignment]
+    heatmaps: NDArray[np.uint32] = field(init=False)  # (2, height, width): __post_init__
     values: dict[str, list[float]] = field(default_factory=lambda: {k: [] for k in HISTOGRAM_BINS})
     counts: dict[str, int] = field(
         default_factory=lambda: {**{r: 0 for r in REASONS}, "kept": 0, "dropped": 0, "total": 0}
@@ -82,18 +83,24 @@ class DatasetStats:
     sequences: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        if self.heatmaps is None:
-            self.heatmaps = np.zeros((2, self.height, self.width), dtype=np.uint32)
+        self.heatmaps = np.zeros((2, self.height, self.width), dtype=np.uint32)
 
-    def add(self, record: FrameLabel, cameras: tuple | None = None, T_cam1_cam0=None) -> None:
+    def add(
+        self,
+        record: FrameLabel,
+        cameras: tuple[CameraModel, CameraModel] | None = None,
+        T_cam1_cam0: FloatArray | None = None,
+    ) -> None:
         """Adds one ``/labels`` record.
 
         Args:
             record: the frame's label.
-            cameras: (cam0, cam1) ``FisheyeCamera`` to fill the cube hull with the sampled edges;
+            cameras: (cam0, cam1) camera models to fill the cube hull with the sampled edges;
                 None: the hull of the 8 projected corners stored in the record.
-            T_cam1_cam0: (4, 4) with ``cameras``.
+            T_cam1_cam0: (4, 4) float64, metres, required with ``cameras``.
         """
+        if cameras is not None and T_cam1_cam0 is None:
+            raise ValueError("DatasetStats.add: T_cam1_cam0 is required with cameras")
         self.counts["total"] += 1
         for r in record.reasons:
             if r in self.counts:
@@ -113,6 +120,7 @@ class DatasetStats:
             self.values["box_height"].append(float(box[3] - box[1]))
         for k, cam in enumerate(record.cams[:2]):
             if cameras is not None:
+                assert T_cam1_cam0 is not None, "checked on entry"
                 Tk = T if k == 0 else T_cam1_cam0 @ T
                 uv, ok = cameras[k].project(se3_apply(Tk, _CUBE_SURFACE_TIP))
             else:

@@ -142,7 +142,10 @@ def summarize(path: str | Path) -> RecordingInfo:
             if rd.has_topic(topic):
                 periods[topic], gaps[topic] = find_gaps(rd.message_times_ns(topic))
         meta = {k: v for k, v in rd.metadata.items() if k not in (s.META_HMD, s.META_CALIBRATION)}
-        has_messages = stats is not None and stats.message_count > 0
+        if stats is not None and stats.message_count > 0:
+            start_ns, end_ns = int(stats.message_start_time), int(stats.message_end_time)
+        else:
+            start_ns = end_ns = None
         return RecordingInfo(
             path=str(path),
             size_bytes=Path(path).stat().st_size,
@@ -152,8 +155,8 @@ def summarize(path: str | Path) -> RecordingInfo:
             library=desc["library"],
             chunks=desc["chunks"],
             compression=desc["compression"],
-            start_ns=int(stats.message_start_time) if has_messages else None,
-            end_ns=int(stats.message_end_time) if has_messages else None,
+            start_ns=start_ns,
+            end_ns=end_ns,
             num_frames=n,
             first_frame_ns=int(ts[0]) if n else None,
             last_frame_ns=int(ts[-1]) if n else None,

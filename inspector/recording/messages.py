@@ -100,7 +100,8 @@ def decode_image(data: bytes | memoryview, fmt: str) -> NDArray[np.uint8] | None
     buf = np.frombuffer(data, dtype=np.uint8)
     if buf.size == 0:
         return None
-    return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    out = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    return None if out is None else np.asarray(out)
 
 
 def raw_image_message(timestamp_ns_: int, frame_id: str, image: NDArray[np.uint8]) -> RawImage:

@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -186,12 +186,13 @@ def _shape(shape: tuple[int, ...]) -> str:
 # -- writing helpers --------------------------------------------------------------------------
 
 
-def _json_floats(a: FloatArray | Sequence[float]) -> list:
-    """Nested lists of floats; NaN (a point the camera model cannot produce) becomes null."""
+def _json_floats(a: FloatArray | Sequence[float]) -> list[Any] | float | None:
+    """Nested lists of floats (a float for a 0-d array); NaN (a point the camera model cannot
+    produce) becomes null."""
     arr = np.asarray(a, dtype=np.float64)
     if arr.ndim == 0:
         v = float(arr)
-        return v if math.isfinite(v) else None  # type: ignore[return-value]
+        return v if math.isfinite(v) else None
     return [_json_floats(x) if arr.ndim > 1 else _scalar(x) for x in arr]
 
 
@@ -204,7 +205,11 @@ def _T_list(T: FloatArray) -> list[float]:
     return [float(v) for v in np.asarray(T, dtype=np.float64).reshape(16)]
 
 
-def _frozen(d: Mapping[str, Any]) -> Mapping[str, Any]:
+_K = TypeVar("_K")
+_V = TypeVar("_V")
+
+
+def _frozen(d: Mapping[_K, _V]) -> Mapping[_K, _V]:
     return MappingProxyType(dict(d))
 
 

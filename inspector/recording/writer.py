@@ -421,7 +421,7 @@ class SequenceWriter:
         self,
         cid: int,
         ts: int,
-        data: bytes | memoryview,
+        data: bytes,
         publish_ns: int | None = None,
         sequence: int = 0,
     ) -> None:
@@ -464,6 +464,7 @@ class SequenceWriter:
             return
         self._static_written = True
         rig = self.rig
+        assert rig is not None, "_static_written starts True for a writer without a rig"
         for topic, frame_id, cam in (
             (s.TOPIC_CAM0_CALIBRATION, "cam0", rig.cam0),
             (s.TOPIC_CAM1_CALIBRATION, "cam1", rig.cam1),

@@ -83,7 +83,7 @@ class CheckpointPredictor:
 
     @property
     def input_size(self) -> tuple[int, int]:
-        return tuple(self.parts.config.image_size)  # (height, width)
+        return self.parts.config.image_size  # (height, width)
 
     def bind(self, rig: StereoRig) -> CheckpointPredictor:
         h, w = self.input_size
@@ -94,6 +94,7 @@ class CheckpointPredictor:
     def _to_rec(self, uv: NDArray[np.floating]) -> NDArray[np.float64]:
         """(..., 2) pixels of the network input -> the recording's (pixel-centre convention)."""
         h, w = self.input_size
+        assert self._rig is not None, "infer() checks bind(rig) first"
         s = np.array([w / self._rig.cam0.width, h / self._rig.cam0.height])
         return scale_pixels(uv, 1.0 / s)
 
@@ -105,6 +106,7 @@ class CheckpointPredictor:
         xyz = lifted.tip_cam0_xyz
         if xyz is None or not lifted.tip_valid:
             return None
+        assert self._rig is not None, "infer() checks bind(rig) first"
         p1 = se3_apply(self._rig.T_cam1_cam0, np.asarray(xyz, np.float64)[None])[0]
         uv0, ok0 = self._rig.cam0.project(np.asarray(xyz, np.float64)[None])
         uv1, ok1 = self._rig.cam1.project(p1[None])

@@ -9,6 +9,7 @@ one claim; a claim that is not renewed within its lease is free again.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 from inspector.errors import ReviewError
 
@@ -139,7 +140,7 @@ class Queue:
             sql += " WHERE " + " AND ".join(where)
         return [_item(r) for r in self.conn.read(sql + " ORDER BY i.id", params)]
 
-    def _next_sql(self, flt: QueueFilter) -> tuple[str, list]:
+    def _next_sql(self, flt: QueueFilter) -> tuple[str, dict[str, Any]]:
         where = [
             "i.status='open'",
             "(i.claim_token IS NULL OR i.claim_expires_ns < :now OR i.claim_token = :token)",
@@ -147,7 +148,7 @@ class Queue:
             " AND d.superseded_by IS NULL AND d.verdict != 'undo')",
         ]
         index = "items_queue"
-        params: dict = {}
+        params: dict[str, Any] = {}
         if flt.rule:
             # Filtering on any fired rule, not only the primary one.
             where.append("(',' || i.rules || ',') LIKE :rule")

@@ -49,8 +49,8 @@ def _pts(a: NDArray) -> NDArray[np.int32]:
 
 
 def pred_T_cam0_tip(
-    pred_tip_cam0_m: Sequence[float] | None,
-    pred_q_cam0_tip_wxyz: Sequence[float] | None,
+    pred_tip_cam0_m: Sequence[float] | NDArray[np.float64] | None,
+    pred_q_cam0_tip_wxyz: Sequence[float] | NDArray[np.float64] | None,
     label: FrameLabel | None,
 ) -> tuple[NDArray[np.float64] | None, str]:
     """(4, 4) pose to draw the predicted hand cube at, and where its orientation comes from.
@@ -91,10 +91,10 @@ def draw_overlays(
     cam: int,
     *,
     label: FrameLabel | None,
-    pred_tip_cam0_m: Sequence[float] | None,
+    pred_tip_cam0_m: Sequence[float] | NDArray[np.float64] | None,
     rig: StereoRig | None,
-    pred_box_xyxy: Sequence[float] | None = None,
-    pred_q_cam0_tip_wxyz: Sequence[float] | None = None,
+    pred_box_xyxy: Sequence[float] | NDArray[np.float64] | None = None,
+    pred_q_cam0_tip_wxyz: Sequence[float] | NDArray[np.float64] | None = None,
     thickness: int = 1,
     corners_tip: NDArray[np.floating] = HAND_CUBE_CORNERS_TIP,
 ) -> NDArray[np.uint8]:
@@ -239,7 +239,7 @@ def hand_crop(
     """The crop of an overlaid image, scaled to ``out_size`` square (nearest: pixels visible)."""
     x0, y0, x1, y1 = box
     crop = overlaid[y0:y1, x0:x1]
-    return cv2.resize(crop, (out_size, out_size), interpolation=cv2.INTER_NEAREST)
+    return np.asarray(cv2.resize(crop, (out_size, out_size), interpolation=cv2.INTER_NEAREST))
 
 
 def filmstrip(

@@ -94,7 +94,10 @@ class ScoreTable:
         r = rows[0]
 
         def four(vals: tuple) -> tuple[float, float, float, float] | None:
-            return None if any(v is None for v in vals) else tuple(float(v) for v in vals)
+            if any(v is None for v in vals):
+                return None
+            a, b, c, d = (float(v) for v in vals)
+            return a, b, c, d
 
         return ScoreDetail(
             score=r[0], box_xyxy=(four(r[1:5]), four(r[5:9])), q_cam0_tip_wxyz=four(r[9:13])
@@ -116,4 +119,4 @@ def _finite4(v: Sequence[float]) -> list[float | None]:
     vals = [float(x) for x in v]
     if len(vals) != 4 or not all(math.isfinite(x) for x in vals):
         return [None] * 4
-    return vals
+    return [*vals]

@@ -88,7 +88,10 @@ class PredictionBatch:
         """Row ``k`` as stored in ``frame_scores`` (NaN becomes None)."""
 
         def four(a: NDArray) -> tuple[float, float, float, float] | None:
-            return tuple(float(v) for v in a) if np.isfinite(a).all() else None
+            if not np.isfinite(a).all():
+                return None
+            v0, v1, v2, v3 = (float(v) for v in a)
+            return v0, v1, v2, v3
 
         s = float(self.score[k])
         return ScoreDetail(
@@ -259,18 +262,22 @@ def score_recording(
     config: RuleConfig | None = None,
     batch_size: int = 16,
     required_verdicts: int = 1,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> ScoreSummary:
     """Predict every kept frame not yet scored by this model, then update the queue.
 
     Args:
         progress: called with the number of frames just predicted (e.g. ``tqdm.update``).
     """
-    if hasattr(predictor, "bind") and getattr(source, "rig", None) is not None:
-        predictor.bind(source.rig)  # models that lift pixels to 3D need the recording's rig
+    # The optional capabilities TipPredictor's docstring lists, looked up by name.
+    bind, rig = getattr(predictor, "bind", None), getattr(source, "rig", None)
+    if callable(bind) and rig is not None:
+        bind(rig)  # models that lift pixels to 3D need the recording's rig
     stored = getattr(predictor, "predict_frames", None)
     if callable(stored):
-        predictor.bind_source(source)  # type: ignore[attr-defined]
+        bind_source = getattr(predictor, "bind_source", None)
+        assert callable(bind_source), "a predictor of stored predictions has bind_source"
+        bind_source(source)
     config = config or RuleConfig()
     labels = source.labels()
     arrays = label_arrays(labels, triangulate=source.triangulate, path=source.path)
@@ -295,7 +302,8 @@ def score_recording(
         if callable(stored):
             out = stored(frames)
         else:
-            out = infer(inputs) if split else predictor(inputs)
+            assert inputs is not None, "_prefetch decodes every batch"
+            out = infer(inputs) if split and callable(infer) else predictor(inputs)
         if not isinstance(out, PredictionBatch):
             out = np.asarray(out, dtype=np.float64).reshape(-1, 3)
             if len(out) != len(frames):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ from inspector.recording import schema as s
 from inspector.recording.pairing import check_predictions_for
 from inspector.recording.records import PredictionFrame
 
-from .scoring import PredictionBatch
+from .scoring import PredictionBatch, ScoringSource
 
 __all__ = ["StoredPredictions"]
 
@@ -95,7 +95,7 @@ class StoredPredictions:
                 path=recording,
             )
 
-    def bind_source(self, source) -> StoredPredictions:  # noqa: ANN001 - a ScoringSource
+    def bind_source(self, source: ScoringSource) -> StoredPredictions:
         """Loads the predictions of ``source``'s sequence (``InputError`` when none was given
         or the file does not belong to it)."""
         self.require(source.sequence_id, source.path)
@@ -130,7 +130,7 @@ class StoredPredictions:
         return PredictionBatch(tip, score, box, q)
 
     @staticmethod
-    def _cam1_shift(tip_uv: dict[int, NDArray[np.float64]]) -> NDArray[np.float64] | None:
+    def _cam1_shift(tip_uv: Mapping[int, NDArray[np.float64]]) -> NDArray[np.float64] | None:
         if 0 in tip_uv and 1 in tip_uv:
             return np.asarray(tip_uv[1], np.float64) - np.asarray(tip_uv[0], np.float64)
         return None

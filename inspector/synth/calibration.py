@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from inspector.geometry import (
-    FisheyeCamera,
+    CameraModel,
     R_from_rotvec,
     rotvec_from_R,
     se3,
@@ -84,7 +84,7 @@ class HandeyeCapture:
 
 
 def plan_handeye(
-    rng: np.random.Generator, camera: FisheyeCamera, views: int = HANDEYE_VIEWS
+    rng: np.random.Generator, camera: CameraModel, views: int = HANDEYE_VIEWS
 ) -> HandeyeCapture:
     """Draws ``views`` varied views of the board that keep it whole in the central part of cam0."""
     T_vb = board_pose()
@@ -119,7 +119,7 @@ def plan_handeye(
         if np.degrees(theta.max()) > 55 or not np.all(camera.in_image(uv)):
             continue
         poses.append(T)
-    start = np.arange(views) * (HOLD_S + MOVE_S)
+    start = np.arange(views, dtype=np.float64) * (HOLD_S + MOVE_S)
     return HandeyeCapture(np.asarray(poses), start, start + HOLD_S / 2, float(start[-1] + HOLD_S))
 
 

@@ -7,7 +7,7 @@ Vicon and IMU sample times alike. Positions are metres, angles radians.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
@@ -57,7 +57,7 @@ class SmoothNoise:
         *,
         f_lo: float,
         f_hi: float,
-        amplitude: float | FloatArray,
+        amplitude: ArrayLike,
         components: int = 5,
     ) -> None:
         self.freq = rng.uniform(f_lo, f_hi, size=(components, dims))
@@ -88,12 +88,13 @@ def normalize(v: FloatArray) -> FloatArray:
     return v / np.maximum(n, 1e-12)
 
 
-def rotation_about(axis: FloatArray, angle: FloatArray) -> FloatArray:
+def rotation_about(axis: FloatArray, angle: ArrayLike) -> FloatArray:
     """(N, 3) unit axes and (N,) angles (rad) to (N, 3, 3) rotations (Rodrigues)."""
     x, y, z = axis[:, 0], axis[:, 1], axis[:, 2]
-    c, s = np.cos(angle), np.sin(angle)
+    a = np.asarray(angle, dtype=np.float64)
+    c, s = np.cos(a), np.sin(a)
     C = 1.0 - c
-    R = np.empty((len(angle), 3, 3))
+    R = np.empty((len(a), 3, 3))
     R[:, 0, 0] = c + x * x * C
     R[:, 0, 1] = x * y * C - z * s
     R[:, 0, 2] = x * z * C + y * s

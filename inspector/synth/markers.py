@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from inspector.errors import InputError
-from inspector.geometry import FisheyeCamera
+from inspector.geometry import CameraModel
 
 from .raycast import sphere_t
 
@@ -102,7 +102,7 @@ class MarkerSplat:
 
 
 def _patch_bounds(
-    camera: FisheyeCamera, c: NDArray[np.float64], r: float
+    camera: CameraModel, c: NDArray[np.float64], r: float
 ) -> tuple[int, int, int, int] | None:
     """Pixel bounds (u0, u1, v0, v1), inclusive, of the sphere's silhouette plus a margin."""
     d = float(np.linalg.norm(c))
@@ -131,7 +131,7 @@ def _patch_bounds(
 
 
 def splat_markers(
-    camera: FisheyeCamera,
+    camera: CameraModel,
     centres: NDArray[np.float64],
     radii_m: NDArray[np.float64],
     shade: NDArray[np.float32],

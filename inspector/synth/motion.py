@@ -127,7 +127,9 @@ class Motion:
             out += g[:, None] * amp
         return out
 
-    def _right_arm(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    def _right_arm(
+        self, t: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """Tip pose and joints in ``body``: (R_body_tip, tip, shoulder, elbow, wrist)."""
         u, h = self.user, self.hand
         pos, R = self._tip(t)

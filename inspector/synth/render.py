@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from inspector.geometry import FisheyeCamera
+from inspector.geometry import CameraModel
 
 from .lighting import Lighting, key_direction
 from .markers import MARKER_COUNTS, MarkerMode, MarkerSplat, splat_markers
@@ -151,7 +151,7 @@ def _tiles_of(img: NDArray, tiles: tuple[int, int], size: tuple[int, int]) -> ND
 
 
 @lru_cache(maxsize=8)
-def _camera_tables(camera: FisheyeCamera, bg_scale: int) -> _Tables:
+def _camera_tables(camera: CameraModel, bg_scale: int) -> _Tables:
     """Per-camera constants (bearings, tiles, room bearings), memoised: unprojecting every
     pixel is the costliest part of setting a renderer up, and cameras are immutable."""
     W, H = camera.width, camera.height
@@ -199,7 +199,7 @@ class Renderer:
 
     def __init__(
         self,
-        camera: FisheyeCamera,
+        camera: CameraModel,
         *,
         noise_seed: int = 0,
         bg_scale: int = 2,
@@ -247,7 +247,7 @@ class Renderer:
         W, H = self.size
         dirs = self._bg_rays @ T_vicon_cam[:3, :3].T.astype(np.float32)
         low = env.lookup(dirs, (self._bg_size[1], self._bg_size[0]))
-        return cv2.resize(low, (W, H), interpolation=cv2.INTER_LINEAR)
+        return np.asarray(cv2.resize(low, (W, H), interpolation=cv2.INTER_LINEAR), np.float32)
 
     def render(
         self,
@@ -472,7 +472,7 @@ class Board:
             np.where(on, dist, 1.0) / (self.f_px * self.square_m), 1e-4
         )  # pixel size, in squares
 
-        def s(x: F32) -> F32:
+        def s(x: FloatArray) -> FloatArray:
             d = 0.5 - np.abs(x - np.floor(x) - 0.5)
             parity = np.where(np.floor(x) % 2 == 0, 1.0, -1.0)
             return parity * np.clip(d / width, 0.0, 1.0)

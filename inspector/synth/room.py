@@ -162,7 +162,8 @@ class EnvironmentMap:
         lat = np.arccos(np.clip(dirs[:, 2], -1.0, 1.0))
         mx = ((lon + np.pi) * (self.w / (2 * np.pi)) - 0.5).astype(np.float32).reshape(shape)
         my = (lat * (self.h / np.pi) - 0.5).astype(np.float32).reshape(shape)
-        return cv2.remap(self.image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        out = cv2.remap(self.image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        return np.asarray(out, np.float32)
 
 
 def bake_environment(

@@ -494,7 +494,7 @@ class SequenceSimulator:
         self,
         path: str | Path,
         *,
-        progress: Callable[[int], None] | None = None,
+        progress: Callable[[int], object] | None = None,
         keep_partial: bool = True,
         clean_stale: bool = False,
     ) -> SynthSummary:

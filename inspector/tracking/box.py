@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from inspector.geometry.camera import FisheyeCamera
+from inspector.geometry.camera_model import CameraModel
 from inspector.labelling.cube import HAND_CUBE_TIP
 
 __all__ = ["BoxOffsets", "box_offsets", "measured_offsets"]
@@ -51,13 +51,13 @@ class BoxOffsets:
         self.J = J
 
 
-def _inside(cam: FisheyeCamera, box: FloatArray) -> bool:
+def _inside(cam: CameraModel, box: FloatArray) -> bool:
     lo, hi_u, hi_v = -0.5 + _BORDER_PX, cam.width - 0.5 - _BORDER_PX, cam.height - 0.5 - _BORDER_PX
     return bool(box[0] > lo and box[1] > lo and box[2] < hi_u and box[3] < hi_v)
 
 
 def measured_offsets(
-    cam: FisheyeCamera, box_xyxy: FloatArray | None, tip_uv: FloatArray | None
+    cam: CameraModel, box_xyxy: FloatArray | None, tip_uv: FloatArray | None
 ) -> FloatArray | None:
     """(4,) the detected box's edges relative to the detected tip pixel, or None when either is
     missing or the box touches the image border."""
@@ -67,7 +67,7 @@ def measured_offsets(
     return np.array([box_xyxy[0] - u, box_xyxy[1] - v, box_xyxy[2] - u, box_xyxy[3] - v])
 
 
-def box_offsets(cam: FisheyeCamera, R: FloatArray, p: FloatArray) -> BoxOffsets | None:
+def box_offsets(cam: CameraModel, R: FloatArray, p: FloatArray) -> BoxOffsets | None:
     """The hand cube's box offsets for tip pose ``(R, p)`` in ``cam``, with their Jacobian.
 
     Args:

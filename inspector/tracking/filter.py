@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from inspector.geometry.camera import FisheyeCamera
+from inspector.geometry.camera_model import CameraModel
 
 from .box import box_offsets
 from .measurement import Measurement
@@ -181,7 +181,7 @@ class TipFilter:
         return True, d2
 
     def update_box(
-        self, z: FloatArray, cam: FisheyeCamera, sigma_px: float, gate_d2: float
+        self, z: FloatArray, cam: CameraModel, sigma_px: float, gate_d2: float
     ) -> tuple[bool, float | None]:
         """Fuses a detected box's offsets from the tip (``box``) into the orientation unless
         gated or unusable; returns (accepted, d2 or None when no measurement was possible)."""

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from inspector.geometry.rig import StereoRig
 
 from .box import box_offsets, measured_offsets
-from .filter import FilterStep, TipFilter
+from .filter import Association, FilterStep, TipFilter
 from .inputs import Candidate, ImuSeries, TrackInputs
 from .measurement import Measurement, measurements, ray_covariance
 from .motion import MOTION_CV, MOTION_IMU, ConstantVelocityMotion, ImuMotion
@@ -325,7 +325,9 @@ class CausalTracker:
             f.update_orientation(m.candidate.R_cam0_tip)
         self.t_start_ns = int(t_ns)
 
-    def _fuse(self, f: TipFilter, measured: Sequence[Measurement]) -> tuple[object, float]:
+    def _fuse(
+        self, f: TipFilter, measured: Sequence[Measurement]
+    ) -> tuple[Association | None, float]:
         a = f.associate(measured)
         if a is None:
             return None, 0.0

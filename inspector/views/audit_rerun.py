@@ -196,7 +196,7 @@ def log_audit_static(
             )
     for i, t in enumerate(meta.targets):
         hue = (37 * i) % 180
-        rgb = cv2.cvtColor(np.uint8([[[hue, 200, 255]]]), cv2.COLOR_HSV2RGB)[0, 0]
+        rgb = cv2.cvtColor(np.array([[[hue, 200, 255]]], np.uint8), cv2.COLOR_HSV2RGB)[0, 0]
         rec.log(
             f"audit/ig_vs_null/{t}",
             rr.SeriesLines(colors=[int(v) for v in rgb], names=f"IG on markers / null ({t})"),

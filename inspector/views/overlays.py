@@ -207,7 +207,7 @@ def hand_cube_overlay(
     return CubeOverlay(tuple(strips), corners_uv, corners_valid)
 
 
-def box_strip(box_xyxy: Sequence[float]) -> FloatArray:
+def box_strip(box_xyxy: Sequence[float] | FloatArray) -> FloatArray:
     """(5, 2) closed rectangle polyline of an ``(x0, y0, x1, y1)`` box, pixels."""
     x0, y0, x1, y1 = (float(v) for v in box_xyxy)
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]], dtype=np.float64)

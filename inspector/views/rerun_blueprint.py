@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import rerun.blueprint as rrb
+from rerun.encodings import EntityPathLike
 
 from .inputs import PredictionSource
 from .rerun_log import CAMERAS
@@ -25,7 +26,9 @@ __all__ = ["default_blueprint"]
 
 
 def _fisheye_view(cam: str, debug_keys: Sequence[str]) -> rrb.Spatial2DView:
-    hidden = {f"{cam}/debug/{k}": rrb.EntityBehavior(visible=False) for k in debug_keys}
+    hidden: dict[EntityPathLike, rrb.EntityBehavior] = {
+        f"{cam}/debug/{k}": rrb.EntityBehavior(visible=False) for k in debug_keys
+    }
     # The audit's painted-out image has a view of its own; here it would cover the original.
     hidden[f"{cam}/inpainted"] = rrb.EntityBehavior(visible=False)
     if debug_keys:

@@ -195,7 +195,7 @@ class SequenceLogger:
         #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
         self.corners_tip = HAND_CUBE_CORNERS_TIP if info is None else info.hand_cube_tip
         self._hand_cube = rr.LineStrips3D(
-            self.corners_tip[cube_edge_indices(self.corners_tip)],
+            self.corners_tip[cube_edge_indices(self.corners_tip)].astype(np.float32),
             colors=_rgb(GT_STYLE.color),
             radii=0.0015,
         )
@@ -226,8 +226,8 @@ class SequenceLogger:
             rr.Transform3D(translation=t, quaternion=rr.Quaternion(xyzw=q)),
             static=True,
         )
-        frustum = self.remap.pinhole if self.remap is not None else None
-        if frustum is not None:
+        if self.remap is not None:
+            frustum = self.remap.pinhole
             rec.log(
                 "world/cam0/cam1/frustum",
                 rr.Pinhole(
@@ -368,7 +368,7 @@ class SequenceLogger:
         img = frame.images[ci]
         if img is None and frame.encoded is not None:
             img = cv2.imdecode(np.frombuffer(frame.encoded[ci], np.uint8), cv2.IMREAD_UNCHANGED)
-        return img
+        return None if img is None else np.asarray(img)
 
     def _log_images(self, frame: FrameInput) -> None:
         for ci, cam in enumerate(CAMERAS):

@@ -441,7 +441,8 @@ class ViserApp:
                 for c, im in enumerate(raw)
             ]
         images = [
-            draw_camera(raw[c], scene, c, layers) if raw[c] is not None else None for c in (0, 1)
+            draw_camera(im, scene, c, layers) if im is not None else None
+            for c, im in zip((0, 1), raw, strict=True)
         ]
         if self.audit_panel is not None:
             images = [
@@ -465,10 +466,11 @@ class ViserApp:
                 self.h_headset.visible = True
             else:
                 self.h_headset.visible = False
-            has_gt = scene.T_cam0_tip is not None
+            T_gt = scene.T_cam0_tip
+            has_gt = T_gt is not None
             if has_gt:
-                self.h_tip.wxyz, self.h_tip.position = viser_from_T(scene.T_cam0_tip)
-                self.h_gt_tip.position = scene.T_cam0_tip[:3, 3]
+                self.h_tip.wxyz, self.h_tip.position = viser_from_T(T_gt)
+                self.h_gt_tip.position = T_gt[:3, 3]
             self.h_tip.visible = has_gt
             self.h_cube.visible = has_gt and bool(self.g_cube.value)
             self.h_gt_tip.visible = has_gt and bool(self.g_gt_tip.value)
@@ -476,7 +478,8 @@ class ViserApp:
             for k, s in enumerate(self.sources):
                 p = present.get(s.name)
                 on = bool(self.g_preds[k].value)
-                ok = p is not None and p.tip_cam0 is not None
+                tip = p.tip_cam0 if p is not None else None
+                ok = tip is not None
                 self.h_pred_tip[k].visible = ok and on
                 self.h_error[k].visible = ok and on and has_gt and bool(self.g_error.value)
                 u = p.uncertainty if p is not None else None
@@ -487,17 +490,15 @@ class ViserApp:
                     self.h_uncertainty[k].scale = tuple(
                         float(a) for a in np.maximum(u.half_axes_m, 1e-5)
                     )
-                R = p.R_cam0_tip if ok else None
+                R = p.R_cam0_tip if p is not None and ok else None
                 self.h_pred_frame[k].visible = R is not None and on
-                if R is not None:
+                if R is not None and tip is not None:  # R implies a tip
                     self.h_pred_frame[k].wxyz = q_wxyz_from_R(R)
-                    self.h_pred_frame[k].position = p.tip_cam0
+                    self.h_pred_frame[k].position = tip
                 if ok:
-                    self.h_pred_tip[k].position = p.tip_cam0
+                    self.h_pred_tip[k].position = tip
                     if has_gt:
-                        self.h_error[k].points = np.stack([scene.T_cam0_tip[:3, 3], p.tip_cam0])[
-                            None
-                        ]
+                        self.h_error[k].points = np.stack([T_gt[:3, 3], tip])[None]
             for h in self.h_traj:
                 h.visible = bool(self.g_traj.value)
             self.g_frame_md.content = self._frame_markdown(scene)
