@@ -141,7 +141,7 @@ class UVZCoder(FieldComponent):
     w_z: float = 1.0
 
     @property
-    def predicts_position(self) -> bool:  # type: ignore[override]
+    def predicts_position(self) -> bool:
         return self.with_z and self.cam == 0
 
     @property
@@ -153,7 +153,7 @@ class UVZCoder(FieldComponent):
         return (self.cam,)
 
     @property
-    def vote_fields(self) -> tuple[str, ...]:  # type: ignore[override]
+    def vote_fields(self) -> tuple[str, ...]:
         c = self.cam
         return (f"tip_uv{c}", f"tip_z{c}") if self.with_z else (f"tip_uv{c}",)
 
@@ -216,11 +216,11 @@ class KeypointCoder(FieldComponent):
     w_z: float = 1.0
 
     @property
-    def predicts_position(self) -> bool:  # type: ignore[override]
+    def predicts_position(self) -> bool:
         return self.cam == 0
 
     @property
-    def predicts_orientation(self) -> bool:  # type: ignore[override]
+    def predicts_orientation(self) -> bool:
         return self.cam == 0
 
     @property

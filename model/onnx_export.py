@@ -58,7 +58,7 @@ def export_onnx(
     return path
 
 
-def _export_to(tmp: Path, model, x, opset: int, parts, metadata) -> None:  # noqa: ANN001
+def _export_to(tmp: Path, model, x, opset: int, parts, metadata) -> None:
     import onnx
 
     # The TorchScript exporter: the torch.export-based one needs onnxscript, absent here; it is

@@ -151,7 +151,7 @@ class QuatCoder(FieldComponent):
     cam: int = 0
 
     @property
-    def predicts_orientation(self) -> bool:  # type: ignore[override]
+    def predicts_orientation(self) -> bool:
         return self.cam == 0
 
     @property
@@ -184,7 +184,7 @@ class EulerCoder(FieldComponent):
     cam: int = 0
 
     @property
-    def predicts_orientation(self) -> bool:  # type: ignore[override]
+    def predicts_orientation(self) -> bool:
         return self.cam == 0
 
     @property

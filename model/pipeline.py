@@ -244,7 +244,7 @@ def run_evaluation(
     frames: FrameSet,
     *,
     users: list[int] | None = None,
-    runtime=None,  # noqa: ANN001
+    runtime=None,
     triangulate: bool = False,
     batch_size: int = 16,
     depth_mode: str = "fused",

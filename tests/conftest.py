@@ -126,7 +126,7 @@ def inspector_server() -> Iterator[Callable[..., ServerProcess]]:
             server.proc.wait()
 
 
-def _image_of(page, label: str) -> np.ndarray:  # noqa: ANN001
+def _image_of(page, label: str) -> np.ndarray:
     png = page.get_by_text(label, exact=True).locator("xpath=..").locator("img").screenshot()
     return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
 

@@ -45,7 +45,7 @@ def marker_light(
     return a - n.astype(np.int16), n
 
 
-def cheat_frames(frames, *, seed: int = 0, progress: Callable[[int, int], None] | None = None):  # noqa: ANN001, ANN201
+def cheat_frames(frames, *, seed: int = 0, progress: Callable[[int, int], None] | None = None):
     """A copy of ``frames`` (a ``model.frames.FrameSet`` of simulated recordings) whose images
     are the cheat composites (module docstring); labels unchanged.
 

@@ -385,10 +385,11 @@ class AnchorRecord:
         box = ctx.get(d, "box_cxcywh", "anchor")
         if not isinstance(box, Sequence) or len(box) != 4:
             raise ctx.err("anchor.box_cxcywh: expected 4 numbers", "box_cxcywh")
+        cx, cy, w, h = (float("nan") if v is None else float(v) for v in box)
         return cls(
             index=int(ctx.num(d, "index", "anchor") or 0),
             score=float(ctx.num(d, "score", "anchor") or 0.0),
-            box_cxcywh=tuple(float("nan") if v is None else float(v) for v in box),  # type: ignore[arg-type]
+            box_cxcywh=(cx, cy, w, h),
             matched=bool(d.get("matched", True)),
         )
 

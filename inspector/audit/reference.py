@@ -117,5 +117,5 @@ class SimulatedReference:
         return ReferenceFrame(
             {c: images[c] for c in cams},
             {c: captured[c] for c in cams},
-            {c: masks[c] for c in cams if masks[c] is not None},  # type: ignore[misc]
+            {c: m for c in cams if (m := masks[c]) is not None},
         )

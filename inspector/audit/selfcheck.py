@@ -482,7 +482,7 @@ def counterfactual_verdict(
             region_source="mask",
         )
 
-        def prep(images) -> torch.Tensor:  # noqa: ANN001
+        def prep(images) -> torch.Tensor:
             return torch.from_numpy(images[0][None].astype(np.float32) / 255.0)
 
         du0, dv0, du1, dv1 = HAND_BOX

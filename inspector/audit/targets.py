@@ -19,11 +19,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 from torch import Tensor, nn
 
 from inspector.errors import ModelError
+
+if TYPE_CHECKING:
+    from model.fields import FieldComponent
 
 __all__ = [
     "ABS_TOL_LOGIT",
@@ -72,7 +76,7 @@ class AuditTarget:
         return {"name": self.name, "field_index": self.field_index, "cam": self.cam}
 
 
-def uvz_field_names(components: Sequence[object]) -> list[str | None]:
+def uvz_field_names(components: Sequence[FieldComponent]) -> list[str | None]:
     """Names of each field of a variant, from its field coder's components.
 
     Args:
@@ -85,8 +89,8 @@ def uvz_field_names(components: Sequence[object]) -> list[str | None]:
     """
     names: list[str | None] = []
     for comp in components:
-        size = int(getattr(comp, "size", 0))
-        own = list(comp.field_names()) if hasattr(comp, "field_names") else []  # type: ignore[attr-defined]
+        size = int(comp.size)
+        own = list(comp.field_names())
         names += own + [None] * (size - len(own))
     return names
 
@@ -229,11 +233,11 @@ class AnchoredTargets(nn.Module):
         self.anchor = int(anchor)
         self.targets = list(targets)
 
-    def columns(self, out: object) -> Tensor:
+    def columns(self, out: Sequence[Tensor]) -> Tensor:
         cls_logits = getattr(out, "cls_logits", None)
         fields = getattr(out, "field_regression", None)
         if cls_logits is None:
-            cls_logits, fields = out[1], out[2]  # type: ignore[index]
+            cls_logits, fields = out[1], out[2]
         assert fields is not None
         a = self.anchor
         cols = [

@@ -241,16 +241,15 @@ def verdict_of(
     }
     steps = [t.steps for f in attributed for t in f.targets]
     checks = [c for c in tested if c.inpaint_check is not None]
+    inpaint = [ic for c in checks if (ic := c.inpaint_check) is not None]
     extra: dict[str, Any] = {
         "share_vs_null": svn,
         "completeness_ok": sum(f.completeness_ok for f in attributed),
         "completeness_frames": len(attributed),
         "steps_median": _med(steps),
         "steps_max": max(steps) if steps else None,
-        "fill_error_grey": _med([c.inpaint_check.fill_error_grey for c in checks]),  # type: ignore[union-attr]
-        "reference_uv_px": _med(
-            [c.inpaint_check.reference_effect.tip_uv_px for c in checks]  # type: ignore[union-attr]
-        ),
+        "fill_error_grey": _med([ic.fill_error_grey for ic in inpaint]),
+        "reference_uv_px": _med([ic.reference_effect.tip_uv_px for ic in inpaint]),
         "inpainted_uv_px": _med([c.effect.tip_uv_px for c in checks if c.effect is not None]),
     }
     base = {

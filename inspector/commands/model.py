@@ -209,7 +209,7 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _onnx_runtime(parts, workdir: str):  # noqa: ANN001, ANN202
+def _onnx_runtime(parts, workdir: str):
     from model.onnx_export import OnnxRuntime, export_onnx
 
     path = export_onnx(parts, Path(workdir) / "model.onnx")

@@ -7,8 +7,12 @@ import argparse
 import json
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from inspector.errors import InputError
+
+if TYPE_CHECKING:
+    from inspector.tracking import TrackerParams
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +45,7 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=_track)
 
 
-def _params(path: Path | None):  # noqa: ANN202 - a TrackerParams
+def _params(path: Path | None) -> TrackerParams:
     from inspector.tracking import TrackerParams
 
     if path is None:

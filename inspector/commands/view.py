@@ -96,7 +96,7 @@ def _configure_view(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=run_view)
 
 
-def _open_source(stack: ExitStack, recording: Path, preds: list[Path]):  # noqa: ANN202
+def _open_source(stack: ExitStack, recording: Path, preds: list[Path]):
     from inspector.recording import SequenceReader
     from inspector.views.source import SequenceSource
 
@@ -116,7 +116,7 @@ def _open_source(stack: ExitStack, recording: Path, preds: list[Path]):  # noqa:
     return SequenceSource(seq, pred_readers, anchor_matchers=matchers)
 
 
-def _check_values(seq, preds) -> None:  # noqa: ANN001
+def _check_values(seq, preds) -> None:
     """Reads every label and prediction message once, so a NaN, an infinity or malformed JSON
     is refused when the file is opened, not when a viewer reaches that frame (about 0.1 ms a
     message: the reader's JSON checks, without building the records)."""
@@ -131,7 +131,7 @@ def _check_values(seq, preds) -> None:  # noqa: ANN001
                 pass
 
 
-def _open_audit(stack: ExitStack, path: Path, source, preds: list[Path]):  # noqa: ANN001, ANN202
+def _open_audit(stack: ExitStack, path: Path, source, preds: list[Path]):
     """The audit file, refused when it is of another recording or of another model than the
     predictions shown (``inspector.audit.io.check_audit_matches``)."""
     from inspector.audit.io import AuditReader, check_audit_matches
@@ -158,7 +158,7 @@ def _open_audit(stack: ExitStack, path: Path, source, preds: list[Path]):  # noq
     return audit
 
 
-def _log_audit(rec, audit, source, start: int, stop: int) -> None:  # noqa: ANN001
+def _log_audit(rec, audit, source, start: int, stop: int) -> None:
     """Logs an audit's frames within [start, stop) on the view's timelines."""
     from inspector.views.audit_rerun import log_audit_frame, log_audit_static
 

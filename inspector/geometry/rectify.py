@@ -14,7 +14,7 @@ on the rectified x axis, so corresponding points share an image row and disparit
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -36,8 +36,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-#: An image OpenCV can remap: (H, W) or (H, W, C), integer or floating dtype.
-ImageArray = NDArray[np.integer[Any] | np.floating[Any]]
+#: The pixel type of an image OpenCV can remap (integer or floating); remapping keeps it.
+_Pixel = TypeVar("_Pixel", bound=np.integer[Any] | np.floating[Any])
 
 
 def remap_tables(
@@ -66,13 +66,13 @@ def remap_tables(
 
 
 def rectify_image(
-    image: ImageArray,
+    image: NDArray[_Pixel],
     map_x: NDArray[np.float32],
     map_y: NDArray[np.float32],
     *,
     interpolation: int = cv2.INTER_LINEAR,
     border_value: float = 0.0,
-) -> ImageArray:
+) -> NDArray[_Pixel]:
     """Applies remap tables to an image (H, W) or (H, W, C) of any dtype cv2 accepts."""
     out = cv2.remap(
         np.ascontiguousarray(image),
@@ -82,7 +82,7 @@ def rectify_image(
         borderMode=cv2.BORDER_CONSTANT,
         borderValue=border_value,
     )
-    return np.asarray(out)
+    return np.asarray(out, image.dtype)  # remap keeps the dtype
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,11 +114,11 @@ class PinholeRemap:
 
     def apply(
         self,
-        image: ImageArray,
+        image: NDArray[_Pixel],
         *,
         interpolation: int = cv2.INTER_LINEAR,
         border_value: float = 0.0,
-    ) -> ImageArray:
+    ) -> NDArray[_Pixel]:
         """Resamples a fisheye image of ``fisheye.size`` into the view (``rectify_image`` args)."""
         if image.shape[:2] != (self.fisheye.height, self.fisheye.width):
             raise ValueError(
@@ -214,7 +214,9 @@ class StereoRectification:
         """The shared pinhole intrinsics of both rectified views."""
         return self.left.pinhole
 
-    def rectify(self, image0: ImageArray, image1: ImageArray) -> tuple[ImageArray, ImageArray]:
+    def rectify(
+        self, image0: NDArray[_Pixel], image1: NDArray[_Pixel]
+    ) -> tuple[NDArray[_Pixel], NDArray[_Pixel]]:
         """Rectifies a (cam0, cam1) image pair: corresponding points then share a row."""
         return self.left.apply(image0), self.right.apply(image1)
 

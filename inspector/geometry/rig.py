@@ -99,7 +99,7 @@ class StereoRig:
             and bool(np.array_equal(self.T_cam0_cam1, other.T_cam0_cam1))
         )
 
-    __hash__ = None  # type: ignore[assignment]
+    # Unhashable (the pose is an array): defining __eq__ in the class body sets __hash__ to None.
 
     @property
     def T_cam1_cam0(self) -> FloatArray:

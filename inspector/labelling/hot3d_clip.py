@@ -83,7 +83,7 @@ class _Files:
             self.names = {p.name for p in path.iterdir() if p.is_file()}
         elif path.is_file():
             try:
-                self._tar = tarfile.open(path)  # noqa: SIM115 - closed by close()
+                self._tar = tarfile.open(path)  # closed by close()
             except (tarfile.TarError, OSError) as exc:
                 raise InputError(f"not a readable tar archive: {exc}", path=path) from None
             self._members = {Path(m.name).name: m for m in self._tar.getmembers() if m.isfile()}

@@ -433,7 +433,7 @@ def import_directory(
     def pairs() -> Iterator[_Write]:
         for i, ((t, p0), (_, p1)) in enumerate(zip(cam0, cam1, strict=True)):
 
-            def write(w: SequenceWriter, i: int = i, t: int = t, p0=p0, p1=p1) -> None:  # noqa: ANN001
+            def write(w: SequenceWriter, i: int = i, t: int = t, p0=p0, p1=p1) -> None:
                 w.write_images(
                     i, t, _read_image(p0, size, cal_name), _read_image(p1, size, cal_name)
                 )

@@ -115,7 +115,7 @@ class McapFile:
         if not self.path.is_file():
             raise InputError("not a file", path=self.path)
         try:
-            self._fh = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+            self._fh = open(self.path, "rb")  # closed in close()
         except OSError as exc:
             raise InputError(f"cannot open the file: {exc.strerror}", path=self.path) from None
         try:

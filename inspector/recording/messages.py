@@ -93,15 +93,17 @@ def encode_image(image: NDArray[np.uint8], fmt: str, *, jpeg_quality: int = 95) 
     return buf.tobytes()
 
 
-def decode_image(data: bytes | memoryview, fmt: str) -> NDArray[np.uint8] | None:
-    """Decodes PNG/JPEG bytes without colour conversion; None if OpenCV cannot decode them."""
+def decode_image(data: bytes | memoryview, fmt: str) -> NDArray[Any] | None:
+    """Decodes PNG/JPEG bytes without colour conversion; None if OpenCV cannot decode them.
+
+    The array is what the file holds (a 16-bit PNG stays uint16): the reader checks mono8.
+    """
     if fmt not in IMAGE_FORMATS and fmt != "jpg":
         raise ValueError(f"image format {fmt!r}: expected one of {IMAGE_FORMATS}")
     buf = np.frombuffer(data, dtype=np.uint8)
     if buf.size == 0:
         return None
-    out = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
-    return None if out is None else np.asarray(out)
+    return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
 
 
 def raw_image_message(timestamp_ns_: int, frame_id: str, image: NDArray[np.uint8]) -> RawImage:

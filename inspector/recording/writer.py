@@ -207,7 +207,7 @@ class SequenceWriter:
         self._out = AtomicOutput(self.path, inputs=inputs, clean_stale=clean_stale)
         self._closed = False
         try:
-            self._fh = open(self._out.tmp, "wb")  # noqa: SIM115 - closed in close()
+            self._fh = open(self._out.tmp, "wb")  # closed in close()
         except OSError as exc:
             self._closed = True
             self._out.discard()

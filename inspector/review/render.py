@@ -239,7 +239,8 @@ def hand_crop(
     """The crop of an overlaid image, scaled to ``out_size`` square (nearest: pixels visible)."""
     x0, y0, x1, y1 = box
     crop = overlaid[y0:y1, x0:x1]
-    return np.asarray(cv2.resize(crop, (out_size, out_size), interpolation=cv2.INTER_NEAREST))
+    out = cv2.resize(crop, (out_size, out_size), interpolation=cv2.INTER_NEAREST)
+    return np.asarray(out, np.uint8)
 
 
 def filmstrip(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -58,8 +59,8 @@ def contact_sheet(
     return sheet
 
 
-def save_contact_sheet(path: str | Path, **kwargs: object) -> Path:
-    """Renders the contact sheet and writes it as PNG.
+def save_contact_sheet(path: str | Path, **kwargs: Any) -> Path:
+    """Renders the contact sheet (``kwargs``: :func:`contact_sheet`'s) and writes it as PNG.
 
     Raises:
         InputError: the path cannot be written (checked before rendering).
@@ -69,7 +70,7 @@ def save_contact_sheet(path: str | Path, **kwargs: object) -> Path:
 
     path = Path(path)
     check_output(path)
-    sheet = contact_sheet(**kwargs)  # type: ignore[arg-type]
+    sheet = contact_sheet(**kwargs)
     ok, buf = cv2.imencode(".png", sheet)
     write_bytes(path, buf.tobytes())
     return path

@@ -54,7 +54,7 @@ __all__ = [
 ]
 
 MarkerMode = Literal["as-captured", "always", "never"]
-MARKER_MODES: tuple[str, ...] = ("as-captured", "always", "never")
+MARKER_MODES: tuple[MarkerMode, ...] = ("as-captured", "always", "never")
 #: Sub-pixel samples per pixel side (16 rays per pixel of a marker's patch).
 SUPERSAMPLE = 4
 #: Sensor counts (before vignetting, blur and clipping) of a fully covered marker pixel: the
@@ -74,7 +74,7 @@ def check_marker_mode(mode: str) -> MarkerMode:
         raise InputError(
             f"markers {mode!r}: expected one of {', '.join(MARKER_MODES)}", field="markers"
         )
-    return mode  # type: ignore[return-value]
+    return mode
 
 
 @dataclass(frozen=True)

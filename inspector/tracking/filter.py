@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from inspector.geometry.camera_model import CameraModel
 
 from .box import box_offsets
+from .inputs import Candidate
 from .measurement import Measurement
 from .motion import ConstantVelocityMotion, ImuMotion
 from .params import TrackerParams
@@ -62,7 +63,7 @@ class Association:
     accepted: bool
 
     @property
-    def candidate(self):  # noqa: ANN201 - the Candidate
+    def candidate(self) -> Candidate:
         return self.measurement.candidate
 
 

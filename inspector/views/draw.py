@@ -108,7 +108,10 @@ def draw_camera(
         (H, W, 3) uint8 RGB copy with the overlays.
     """
     layers = layers or DrawLayers()
-    img = np.asarray(cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)) if image.ndim == 2 else image.copy()
+    if image.ndim == 2:
+        img = np.asarray(cv2.cvtColor(image, cv2.COLOR_GRAY2RGB), np.uint8)
+    else:
+        img = image.copy()
     if layers.predictions:
         for p in scene.predictions:
             if p.source.name in layers.hidden_sources:

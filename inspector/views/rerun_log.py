@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -364,11 +365,11 @@ class SequenceLogger:
             return rr.Image(img)
         return rr.EncodedImage(contents=buf.tobytes(), media_type=mime)
 
-    def _decoded(self, frame: FrameInput, ci: int) -> NDArray[np.uint8] | None:
+    def _decoded(self, frame: FrameInput, ci: int) -> NDArray[Any] | None:
         img = frame.images[ci]
         if img is None and frame.encoded is not None:
             img = cv2.imdecode(np.frombuffer(frame.encoded[ci], np.uint8), cv2.IMREAD_UNCHANGED)
-        return None if img is None else np.asarray(img)
+        return img
 
     def _log_images(self, frame: FrameInput) -> None:
         for ci, cam in enumerate(CAMERAS):

@@ -72,7 +72,7 @@ class RrdOutput:
             os.mkfifo(self._fifo, 0o600)
             # Open the reading end first (non-blocking), so Rerun's open for writing succeeds.
             self._rfd = os.open(self._fifo, os.O_RDONLY | os.O_NONBLOCK)
-            self._fh = open(self.output.tmp, "wb", buffering=0)  # noqa: SIM115 - closed below
+            self._fh = open(self.output.tmp, "wb", buffering=0)  # closed below
             self._thread = threading.Thread(target=self._copy, name="rrd-output", daemon=True)
             self._thread.start()
             rec.save(self._fifo, default_blueprint=blueprint)

@@ -50,7 +50,7 @@ class TipUncertainty:
     ellipses_uv: tuple[FloatArray | None, FloatArray | None]
 
 
-def _ellipse(cam, p: FloatArray, cov: FloatArray) -> FloatArray | None:  # noqa: ANN001
+def _ellipse(cam, p: FloatArray, cov: FloatArray) -> FloatArray | None:
     pts = np.concatenate([p[None], p[None] + _STEP_M * np.eye(3)])
     uv, ok = cam.project(pts)
     if not ok.all() or not cam.in_image(uv[:1])[0]:

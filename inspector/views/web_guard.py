@@ -329,7 +329,8 @@ def serve_viser(
 
     import viser.infra._infra as infra  # the module whose `websockets` name the shim replaces
 
-    real = infra.websockets
+    # The guard swaps a name viser does not export on purpose (the three ignores below).
+    real = infra.websockets  # pyright: ignore[reportPrivateImportUsage]
     real_serve = real.asyncio.server.serve
 
     def guarded_serve(handler: Callable[..., Any], _host: Any, _port: Any, **kwargs: Any) -> Any:
@@ -380,7 +381,7 @@ def serve_viser(
         asyncio=_Shim(real.asyncio, server=_Shim(real.asyncio.server, serve=guarded_serve)),
     )
     with _START_LOCK:
-        infra.websockets = shim  # type: ignore[assignment]
+        infra.websockets = shim  # pyright: ignore[reportPrivateImportUsage]
         try:
             # If the swap did not take (another viser), viser would bind this loopback port,
             # which the socket above holds, and move on: the check below stops it at once.
@@ -391,7 +392,7 @@ def serve_viser(
             sock.close()
             raise
         finally:
-            infra.websockets = real
+            infra.websockets = real  # pyright: ignore[reportPrivateImportUsage]
     if not calls:
         server.stop()
         sock.close()

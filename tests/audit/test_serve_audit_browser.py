@@ -4,7 +4,7 @@ the painted-out markers."""
 from __future__ import annotations
 
 import re
-from pathlib import Path  # noqa: F401
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +13,7 @@ from inspector.cli import main
 from inspector.views.net import free_port
 
 
-def _wait_changed(page, image_of, label: str, before: np.ndarray, min_diff: float) -> np.ndarray:  # noqa: ANN001
+def _wait_changed(page, image_of, label: str, before: np.ndarray, min_diff: float) -> np.ndarray:
     for _ in range(75):
         after = image_of(page, label)
         if after.shape == before.shape and np.abs(after.astype(int) - before).mean() > min_diff:
@@ -25,7 +25,7 @@ def _wait_changed(page, image_of, label: str, before: np.ndarray, min_diff: floa
 @pytest.mark.browser
 def test_serve_audit_panel_heatmap_and_painted_out_markers(
     audit_fixture, audit_file, browser, inspector_server, image_of
-) -> None:  # noqa: ANN001
+) -> None:
     server = inspector_server(
         ["serve", str(audit_fixture.seq), "--audit", str(audit_file), "--port", str(free_port())]
     )
@@ -59,14 +59,14 @@ def test_serve_audit_panel_heatmap_and_painted_out_markers(
 
 def test_serve_refuses_an_audit_of_another_sequence(
     audit_fixture, audit_file, capsys: pytest.CaptureFixture[str]
-) -> None:  # noqa: ANN001
+) -> None:
     code = main(["serve", str(audit_fixture.seq_never), "--audit", str(audit_file), "--port", "0"])
     assert code == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "audit of another recording" in err and str(audit_file) in err
 
 
-def test_serve_missing_audit_file(audit_fixture, tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_serve_missing_audit_file(audit_fixture, tmp_path: Path, capsys) -> None:
     missing = tmp_path / "nope.audit-x.mcap"
     assert main(["serve", str(audit_fixture.seq), "--audit", str(missing), "--port", "0"]) == 2
     assert f"{missing}: no such file" in capsys.readouterr().err

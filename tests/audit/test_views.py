@@ -134,7 +134,7 @@ def test_viser_panel(audit_file, audit_fixture):
 
 
 @pytest.mark.browser
-def test_viser_panel_in_chromium(audit_file, browser):  # noqa: ANN001
+def test_viser_panel_in_chromium(audit_file, browser):
     """The panel renders in a real headless Chromium: verdict, effect plot, frame numbers."""
     import viser
 

@@ -317,3 +317,26 @@ def test_foxglove_calibration_carries_all_12_coefficients():
     with pytest.raises(CameraModelError, match="12 numbers") as info:
         camera_from_foxglove_calibration({**fields, "D": fields["D"][:8]})
     assert info.value.field == "D"
+
+
+def test_constructor_stores_tuples_and_a_float_theta_max():
+    """Any sequence in, tuples of floats out; theta_max=None is derived once (a float), so the
+    attributes have the types ``CameraModel`` promises; replace() and pickle rebuild it."""
+    import dataclasses
+
+    w, h, params = REAL[3]
+    ref_cam = Fisheye624Camera.from_params(w, h, params)
+    cam = Fisheye624Camera(
+        w, h, ref_cam.fx, ref_cam.fy, ref_cam.cx, ref_cam.cy,
+        list(ref_cam.k), np.asarray(ref_cam.p), list(ref_cam.s), None,
+    )  # fmt: skip
+    assert isinstance(cam.k, tuple) and isinstance(cam.p, tuple) and isinstance(cam.s, tuple)
+    assert all(type(v) is float for v in (*cam.k, *cam.p, *cam.s))
+    assert type(cam.theta_max) is float and 0.0 < cam.theta_max <= np.pi
+    assert cam == Fisheye624Camera(w, h, cam.fx, cam.fy, cam.cx, cam.cy, cam.k, cam.p, cam.s)
+    assert hash(cam) == hash(dataclasses.replace(cam))
+    smaller = dataclasses.replace(cam, theta_max=cam.theta_max / 2)
+    assert smaller.theta_max == cam.theta_max / 2 and smaller.k == cam.k
+    assert pickle.loads(pickle.dumps(cam)) == cam
+    with pytest.raises(CameraModelError, match="expected 6 coefficients"):
+        Fisheye624Camera(w, h, cam.fx, cam.fy, cam.cx, cam.cy, cam.k[:5], cam.p, cam.s)

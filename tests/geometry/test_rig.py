@@ -170,3 +170,9 @@ def test_rig_rotation_between_cameras_is_small():
     angle = rotation_angle(np.eye(3), rig.T_cam0_cam1[:3, :3])
     assert np.degrees(angle) == pytest.approx(5.0)
     assert StereoRig(rig.cam0, rig.cam1, se3(np.eye(3), [0.1, 0, 0])).baseline_m == 0.1
+
+
+def test_rig_is_unhashable():
+    """Equality compares the pose array, so a rig has no hash (as numpy arrays have none)."""
+    with pytest.raises(TypeError, match="unhashable"):
+        hash(default_rig())

@@ -22,7 +22,7 @@ MODEL = {"predict", "export-onnx", "eval"}
 MODEL_KINDS = {"random bytes", "output = input (name)", "output = input (hard link)"}
 
 
-def _load_sweep():  # noqa: ANN202
+def _load_sweep():
     spec = importlib.util.spec_from_file_location("badinput", ROOT / "bench" / "badinput.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)

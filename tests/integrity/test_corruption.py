@@ -112,7 +112,7 @@ def _with_image_data(data: bytes, new: bytes) -> bytes:
     return msg.SerializeToString()
 
 
-def _edit_image(k: int, make) -> object:  # noqa: ANN001
+def _edit_image(k: int, make) -> object:
     def edit(topic: str, i: int, data: bytes) -> bytes | None:
         if topic == "/cam1/image" and i == k:
             old = CompressedImage.FromString(data).data
@@ -144,7 +144,7 @@ def test_label_refuses_bad_images(
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     make,
-    needle: str,  # noqa: ANN001
+    needle: str,
 ) -> None:
     bad = rewrite(synth_raw, tmp_path / "bad.mcap", _edit_image(7, make))
     before = _sha(bad)

@@ -162,7 +162,7 @@ def test_disk_full_injected_at_fsync(tmp_path: Path, monkeypatch: pytest.MonkeyP
 
 def test_errors_of_inputs_are_not_blamed_on_the_output(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError), atomic_output(tmp_path / "out.txt"):
-        open(tmp_path / "missing-input.txt").read()  # noqa: SIM115
+        open(tmp_path / "missing-input.txt").read()
 
 
 def test_stale_temporaries_of_dead_processes_are_removed(tmp_path: Path) -> None:

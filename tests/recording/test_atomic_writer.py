@@ -100,7 +100,7 @@ def test_copy_is_in_log_time_order_and_interleaves(tmp_path: Path) -> None:
     dst = tmp_path / "copy.mcap"
     marks: list[int] = []
 
-    def mark(t: int):  # noqa: ANN202
+    def mark(t: int):
         return t, lambda w: (marks.append(t), w.write_json("/marks", t, {"t": t}))
 
     with SequenceReader(src) as rd, SequenceWriter(dst, kind="raw", rig=rd.rig) as w:

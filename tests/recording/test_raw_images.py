@@ -73,7 +73,7 @@ def test_view_source_gives_raw_frames_decoded(raw_file: Path) -> None:
 def test_bad_raw_image_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     good = m.raw_image_message
 
-    def rgb_on_frame_2(ts: int, frame_id: str, image: np.ndarray):  # noqa: ANN202
+    def rgb_on_frame_2(ts: int, frame_id: str, image: np.ndarray):
         msg = good(ts, frame_id, image)
         if ts == 1_000_000_000 + 2 * 33_333_333 and frame_id == "cam1":
             msg.encoding = "rgb8"  # the fault: a colour image on a mono topic

@@ -207,7 +207,7 @@ def test_reader_holds_its_index(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         orig_read = fh.read
 
         class Counting:
-            def __getattr__(self, name: str):  # noqa: ANN204
+            def __getattr__(self, name: str):
                 return getattr(fh, name)
 
             def read(self, n: int = -1) -> bytes:
@@ -248,7 +248,7 @@ _json = st.recursive(
     messages=st.lists(st.dictionaries(st.text(max_size=6), _json, max_size=4), max_size=5),
     meta=st.dictionaries(st.text(min_size=1, max_size=6), _json, max_size=5),
 )
-def test_property_round_trip(poses, gaps, messages, meta) -> None:  # noqa: ANN001
+def test_property_round_trip(poses, gaps, messages, meta) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "p.mcap"
         times = np.cumsum(gaps[: len(poses)]).astype(np.int64)

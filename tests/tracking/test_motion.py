@@ -12,7 +12,7 @@ from inspector.tracking.state import DIM, NominalState
 from .construct import _cam_pose, _tip_pose, construct
 
 
-def _true_state(c, k: int) -> NominalState:  # noqa: ANN001
+def _true_state(c, k: int) -> NominalState:
     h = 1e-4
     t = (c.inputs.t_ns[k] - c.inputs.t_ns[0]) * 1e-9 + np.array([-h, 0.0, h])
     Rc, pc = _cam_pose(t)

@@ -111,7 +111,7 @@ def test_viser_draws_the_tracks_ellipsoid_and_frame(track_files: TrackFiles, tra
 @pytest.mark.browser
 def test_serve_page_shows_the_track(
     track_files: TrackFiles, track: Path, browser, inspector_server, image_of
-) -> None:  # noqa: ANN001
+) -> None:
     """In headless Chromium: the frame panel says the track's status and uncertainty, and the
     cam0 panel draws the track (box, tip and uncertainty ellipse in its colour)."""
     import re

@@ -30,7 +30,7 @@ PARAMS = TrackerParams(
 SETTLED = 90  # frames (3 s) after which the bounds hold
 
 
-def _errors(result, T):  # noqa: ANN001, ANN202
+def _errors(result, T):
     e = np.linalg.norm(result.positions() - T[:, :3, 3], axis=1) * 1000
     a = rotation_angle(result.rotations(), T[:, :3, :3])
     return e, a

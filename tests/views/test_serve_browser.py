@@ -19,7 +19,7 @@ from .conftest import SyntheticSequence
 @pytest.mark.browser
 def test_serve_page_slider_and_screenshot(
     synthetic_sequence: SyntheticSequence, tmp_path: Path, browser, inspector_server, image_of
-) -> None:  # noqa: ANN001
+) -> None:
     seq = synthetic_sequence
     port = free_port()
     server = inspector_server(
