@@ -155,7 +155,7 @@ def separation(ckpt: Path, cheater: Path, seqs: list[Path], work: Path, frames: 
         )
         opposite += ok
 
-        def cell(v) -> str:  # noqa: ANN001
+        def cell(v) -> str:
             if v.deciding is None:
                 return f"{v.verdict} ({v.frames_tested} frames tested)"
             s = v.components[v.deciding]
@@ -189,7 +189,7 @@ def _frames_with_markers(seq: Path, n: int) -> list[int]:
     return out[::step][:n]
 
 
-def _prepared(seq: Path, parts, idx: int):  # noqa: ANN001, ANN202
+def _prepared(seq: Path, parts, idx: int):
     from inspector.audit.markers import frame_markers
     from inspector.audit.reference import SimulatedReference
     from inspector.audit.scene import frame_scene
@@ -246,7 +246,7 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
     h, w = parts.config.image_size
     c_in = 2 if parts.stereo else 1
 
-    def pass_per_input(net, n: int = 33, layout=None) -> float:  # noqa: ANN001
+    def pass_per_input(net, n: int = 33, layout=None) -> float:
         x = torch.rand(n, c_in, h, w)
         if layout is not None:
             x = layout(x)

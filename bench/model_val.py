@@ -58,7 +58,7 @@ def _line(name: str, res: dict) -> str:
     )
 
 
-def _detections_per_vote(parts, frames, votes: list[float]) -> dict[float, list]:  # noqa: ANN001
+def _detections_per_vote(parts, frames, votes: list[float]) -> dict[float, list]:
     """Top-5 detections of every frame for each box-voting IoU, the network run once."""
     pps = {
         v: PostProcessor(

@@ -56,7 +56,7 @@ def make_base(folder: Path, frames: int, seed: int) -> Path:
     return seq
 
 
-def _fake_prediction(label: FrameLabel, rng: np.random.Generator, rig) -> PredictionFrame:  # noqa: ANN001
+def _fake_prediction(label: FrameLabel, rng: np.random.Generator, rig) -> PredictionFrame:
     """A ``/pred/frame`` record near the label (model.predict's layout)."""
     from inspector.views.overlays import unproject_uvz
 
