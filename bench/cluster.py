@@ -99,7 +99,7 @@ def run_local(db: Path, recs: list[Path], ckpt: Path, batch: int) -> tuple[float
     return (*clock.rates(done), done / (time.process_time() - cpu0))
 
 
-def run_ray(ray, db: Path, recs: list[Path], ckpt: Path, batch: int, workers: int):  # noqa: ANN001, ANN201
+def run_ray(ray, db: Path, recs: list[Path], ckpt: Path, batch: int, workers: int):
     from inspector.cluster.score import score_on_ray
 
     clock, total = Clock(), [0]

@@ -88,8 +88,8 @@ class PhaseClock:
         self.cpu: dict[str, float] = {}
         self._stack: list[list] = []
 
-    def wrap(self, fn, phase: str):  # noqa: ANN001, ANN201
-        def timed(*a, **k):  # noqa: ANN002, ANN003, ANN202
+    def wrap(self, fn, phase: str):
+        def timed(*a, **k):
             frame = [phase, time.process_time(), 0.0]
             self._stack.append(frame)
             try:

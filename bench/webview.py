@@ -65,7 +65,7 @@ def floor_main(port: int) -> None:
         viewer.close()
 
 
-def run_once(browser, config: str, before: Path | None, timeout_s: float) -> tuple[float, float]:  # noqa: ANN001
+def run_once(browser, config: str, before: Path | None, timeout_s: float) -> tuple[float, float]:
     """(seconds to the printed URL, seconds to the frame with overlays) of one fresh run."""
     from views.rerun_web import VIEWPORT, wait_for_overlay
 

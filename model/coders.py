@@ -141,7 +141,7 @@ class UVZCoder(FieldComponent):
     w_z: float = 1.0
 
     @property
-    def predicts_position(self) -> bool:  # type: ignore[override]
+    def predicts_position(self) -> bool:
         return self.with_z and self.cam == 0
 
     @property
@@ -153,13 +153,14 @@ class UVZCoder(FieldComponent):
         return (self.cam,)
 
     @property
-    def vote_fields(self) -> tuple[str, ...]:  # type: ignore[override]
+    def vote_fields(self) -> tuple[str, ...]:
         c = self.cam
         return (f"tip_uv{c}", f"tip_z{c}") if self.with_z else (f"tip_uv{c}",)
 
     def field_names(self) -> list[str | None]:
         c = self.cam
-        return [f"t_u{c}", f"t_v{c}"] + ([f"t_z{c}"] if self.with_z else [])
+        names: list[str | None] = [f"t_u{c}", f"t_v{c}"]
+        return names + [f"t_z{c}"] if self.with_z else names
 
     def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
         uv = targets["tip_uv"][:, self.cam]
@@ -215,11 +216,11 @@ class KeypointCoder(FieldComponent):
     w_z: float = 1.0
 
     @property
-    def predicts_position(self) -> bool:  # type: ignore[override]
+    def predicts_position(self) -> bool:
         return self.cam == 0
 
     @property
-    def predicts_orientation(self) -> bool:  # type: ignore[override]
+    def predicts_orientation(self) -> bool:
         return self.cam == 0
 
     @property

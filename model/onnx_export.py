@@ -58,7 +58,7 @@ def export_onnx(
     return path
 
 
-def _export_to(tmp: Path, model, x, opset: int, parts, metadata) -> None:  # noqa: ANN001
+def _export_to(tmp: Path, model, x, opset: int, parts, metadata) -> None:
     import onnx
 
     # The TorchScript exporter: the torch.export-based one needs onnxscript, absent here; it is
@@ -116,7 +116,8 @@ class OnnxRuntime:
         self.config = json.loads(meta["hmd_ssdaf_config"]) if "hmd_ssdaf_config" in meta else None
 
     def run_numpy(self, images: np.ndarray) -> list[np.ndarray]:
-        return self.session.run(OUTPUT_NAMES, {"images": np.ascontiguousarray(images, np.float32)})
+        outs = self.session.run(OUTPUT_NAMES, {"images": np.ascontiguousarray(images, np.float32)})
+        return [np.asarray(o) for o in outs]  # the graph's outputs are dense tensors
 
     def __call__(self, images: torch.Tensor) -> SSDAFOutput:
         outs = self.run_numpy(images.detach().cpu().numpy())

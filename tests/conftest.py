@@ -33,7 +33,7 @@ CHROMIUM_ARGS = [
 
 
 @pytest.fixture(scope="session")
-def shared_capture_config():  # noqa: ANN201 - a SynthConfig (imported lazily)
+def shared_capture_config():
     """The simulated capture several packages read (`shared_capture`): 84 frames = 2.8 s at
     320x240, long enough for the guaranteed controller dropout (>= 1.5 s) and gross error
     (>= 2.5 s); tracing_square with v3 shows markers now and then."""
@@ -52,7 +52,7 @@ def shared_capture_config():  # noqa: ANN201 - a SynthConfig (imported lazily)
 
 
 @pytest.fixture(scope="session")
-def shared_capture(tmp_path_factory: pytest.TempPathFactory, shared_capture_config) -> Path:  # noqa: ANN001
+def shared_capture(tmp_path_factory: pytest.TempPathFactory, shared_capture_config) -> Path:
     """One raw capture (`shared_capture_config`), simulated once per session and only read:
     the simulator's own tests and the importer's round trip share it (about 15 s each under
     load when each made its own)."""
@@ -157,7 +157,7 @@ def inspector_server() -> Iterator[Callable[..., ServerProcess]]:
             server.proc.wait()
 
 
-def _image_of(page, label: str) -> np.ndarray:  # noqa: ANN001
+def _image_of(page, label: str) -> np.ndarray:
     png = page.get_by_text(label, exact=True).locator("xpath=..").locator("img").screenshot()
     return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
 

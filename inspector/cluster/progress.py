@@ -9,9 +9,8 @@ starts its piece again from zero instead of counting its frames twice.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from types import ModuleType
-from typing import Any
+from typing import Any, Protocol
 
 #: A worker reports at most this often (seconds), and always at the end of its piece.
 REPORT_EVERY_S = 0.25
@@ -35,7 +34,13 @@ def progress_actor(ray: ModuleType) -> Any:
     return ray.remote(num_cpus=0, max_restarts=-1)(_Counts).remote()
 
 
-def reporter(actor: Any, key: str) -> Callable[[int], None]:
+class Reporter(Protocol):
+    """``report(done)``, and ``report(done, final=True)`` at the piece's end."""
+
+    def __call__(self, done: int, final: bool = False) -> None: ...
+
+
+def reporter(actor: Any, key: str) -> Reporter:
     """In a worker: ``report(done)`` for piece ``key``, sent at most every ``REPORT_EVERY_S``
     (call ``report(done, final=True)`` at its end)."""
     last = [0.0]

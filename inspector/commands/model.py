@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 from inspector.cluster.runtime import add_ray_argument
@@ -221,7 +222,7 @@ def _train(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         seed=args.seed,
     )
-    on_scalars = None
+    on_scalars: Callable[[int, dict[str, float]], None] | None = None
     rrd = None
     if args.rerun is not None:
         import rerun as rr
@@ -233,9 +234,11 @@ def _train(args: argparse.Namespace) -> int:
         rrd = RrdOutput(rec, args.rerun, inputs=[*args.data, args.manifest, args.init])
         logger = RerunScalarLogger(rec)
 
-        def on_scalars(step: int, scalars: dict[str, float]) -> None:
+        def log_scalars(step: int, scalars: dict[str, float]) -> None:
             rrd.check()  # a full disk stops the run here, checkpointed, with one line
             logger(step, scalars)
+
+        on_scalars = log_scalars
 
     if args.no_resume and (args.out / "last.pt").exists():
         (args.out / "last.pt").unlink()
@@ -268,7 +271,7 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _onnx_runtime(parts, workdir: str):  # noqa: ANN001, ANN202
+def _onnx_runtime(parts, workdir: str):
     from model.onnx_export import OnnxRuntime, export_onnx
 
     path = export_onnx(parts, Path(workdir) / "model.onnx")

@@ -106,7 +106,7 @@ def _configure_view(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=run_view)
 
 
-def _open_source(stack: ExitStack, recording: Path, preds: list[Path], *, anchors: bool = True):  # noqa: ANN202
+def _open_source(stack: ExitStack, recording: Path, preds: list[Path], *, anchors: bool = True):
     """The sequence and its predictions, checked; ``anchors=False`` leaves the debugging
     layer's default-box matchers out (`_anchor_matchers` builds them later)."""
     from inspector.recording import SequenceReader
@@ -124,7 +124,7 @@ def _open_source(stack: ExitStack, recording: Path, preds: list[Path], *, anchor
     return source
 
 
-def _anchor_matchers(source) -> list:  # noqa: ANN001
+def _anchor_matchers(source) -> list:
     """Per prediction file, its model's default-box matcher (imports torch: seconds)."""
     if not source.preds:
         return []
@@ -137,7 +137,7 @@ def _anchor_matchers(source) -> list:  # noqa: ANN001
     ]
 
 
-def _check_values(seq, preds) -> None:  # noqa: ANN001
+def _check_values(seq, preds) -> None:
     """Reads every label and prediction message once, so a NaN, an infinity or malformed JSON
     is refused when the file is opened, not when a viewer reaches that frame (about 0.1 ms a
     message: the reader's JSON checks, without building the records)."""
@@ -152,7 +152,7 @@ def _check_values(seq, preds) -> None:  # noqa: ANN001
                 pass
 
 
-def _open_audit(stack: ExitStack, path: Path, source, preds: list[Path]):  # noqa: ANN001, ANN202
+def _open_audit(stack: ExitStack, path: Path, source, preds: list[Path]):
     """The audit file, refused when it is of another recording or of another model than the
     predictions shown (``inspector.audit.io.check_audit_matches``)."""
     from inspector.audit.io import AuditReader, check_audit_matches
@@ -179,7 +179,7 @@ def _open_audit(stack: ExitStack, path: Path, source, preds: list[Path]):  # noq
     return audit
 
 
-def _log_audit(rec, audit, source, start: int, stop: int) -> None:  # noqa: ANN001
+def _log_audit(rec, audit, source, start: int, stop: int) -> None:
     """Logs an audit's frames within [start, stop) on the view's timelines."""
     from inspector.views.audit_rerun import log_audit_frame, log_audit_static
 
@@ -200,7 +200,7 @@ def _log_audit(rec, audit, source, start: int, stop: int) -> None:  # noqa: ANN0
             )
 
 
-def _log_anchor_layer(rec, source, start: int, stop: int, every: int) -> None:  # noqa: ANN001
+def _log_anchor_layer(rec, source, start: int, stop: int, every: int) -> None:
     """The debugging layer's matched default boxes, once the rest is logged (torch is slow
     to import, and the layer is hidden by default)."""
     if not source.preds or not source.has_labels:

@@ -65,7 +65,7 @@ def describe_file(path: PathLike, kind: str) -> str:
     return f"{what} (kind {kind})"
 
 
-def require_labels(reader, *, error: type[InspectorError] = RecordingError) -> None:  # noqa: ANN001
+def require_labels(reader, *, error: type[InspectorError] = RecordingError) -> None:
     """Refuses a recording without ``/labels``, saying what it is and what to give instead.
 
     Args:

@@ -93,8 +93,11 @@ def encode_image(image: NDArray[np.uint8], fmt: str, *, jpeg_quality: int = 95) 
     return buf.tobytes()
 
 
-def decode_image(data: bytes | memoryview, fmt: str) -> NDArray[np.uint8] | None:
-    """Decodes PNG/JPEG bytes without colour conversion; None if OpenCV cannot decode them."""
+def decode_image(data: bytes | memoryview, fmt: str) -> NDArray[Any] | None:
+    """Decodes PNG/JPEG bytes without colour conversion; None if OpenCV cannot decode them.
+
+    The array is what the file holds (a 16-bit PNG stays uint16): the reader checks mono8.
+    """
     if fmt not in IMAGE_FORMATS and fmt != "jpg":
         raise ValueError(f"image format {fmt!r}: expected one of {IMAGE_FORMATS}")
     buf = np.frombuffer(data, dtype=np.uint8)

@@ -207,7 +207,7 @@ class SequenceWriter:
         self._out = AtomicOutput(self.path, inputs=inputs, clean_stale=clean_stale)
         self._closed = False
         try:
-            self._fh = open(self._out.tmp, "wb")  # noqa: SIM115 - closed in close()
+            self._fh = open(self._out.tmp, "wb")  # closed in close()
         except OSError as exc:
             self._closed = True
             self._out.discard()
@@ -424,7 +424,7 @@ class SequenceWriter:
         self,
         cid: int,
         ts: int,
-        data: bytes | memoryview,
+        data: bytes,
         publish_ns: int | None = None,
         sequence: int = 0,
     ) -> None:
@@ -480,6 +480,7 @@ class SequenceWriter:
             return
         self._static_written = True
         rig = self.rig
+        assert rig is not None, "_static_written starts True for a writer without a rig"
         for topic, frame_id, cam in (
             (s.TOPIC_CAM0_CALIBRATION, "cam0", rig.cam0),
             (s.TOPIC_CAM1_CALIBRATION, "cam1", rig.cam1),

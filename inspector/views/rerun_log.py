@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -198,7 +199,7 @@ class SequenceLogger:
         #: (8, 3) the sequence's cube (the labels' hand cube or an imported object's box).
         self.corners_tip = HAND_CUBE_CORNERS_TIP if info is None else info.hand_cube_tip
         self._hand_cube = rr.LineStrips3D(
-            self.corners_tip[cube_edge_indices(self.corners_tip)],
+            self.corners_tip[cube_edge_indices(self.corners_tip)].astype(np.float32),
             colors=_rgb(GT_STYLE.color),
             radii=0.0015,
         )
@@ -229,8 +230,8 @@ class SequenceLogger:
             rr.Transform3D(translation=t, quaternion=rr.Quaternion(xyzw=q)),
             static=True,
         )
-        frustum = self.remap.pinhole if self.remap is not None else None
-        if frustum is not None:
+        if self.remap is not None:
+            frustum = self.remap.pinhole
             rec.log(
                 "world/cam0/cam1/frustum",
                 rr.Pinhole(
@@ -370,7 +371,7 @@ class SequenceLogger:
             return rr.Image(img)
         return rr.EncodedImage(contents=buf.tobytes(), media_type=mime)
 
-    def _decoded(self, frame: FrameInput, ci: int) -> NDArray[np.uint8] | None:
+    def _decoded(self, frame: FrameInput, ci: int) -> NDArray[Any] | None:
         img = frame.images[ci]
         if img is None and frame.encoded is not None:
             img = cv2.imdecode(np.frombuffer(frame.encoded[ci], np.uint8), cv2.IMREAD_UNCHANGED)

@@ -19,7 +19,7 @@ class Capture:
 
 
 @pytest.fixture(scope="session")
-def capture(shared_capture: Path, shared_capture_config) -> Capture:  # noqa: ANN001
+def capture(shared_capture: Path, shared_capture_config) -> Capture:
     # The simulator that wrote it (its truth, its rig); the file is simulated once per session.
     sim = SequenceSimulator(shared_capture_config)
     reader = SequenceReader(shared_capture)

@@ -40,7 +40,7 @@ def webgl_browser() -> Iterator:
 @pytest.mark.slow
 @pytest.mark.browser
 @pytest.mark.skipif(not SAMPLE.is_file(), reason="the committed sample is not there yet")
-def test_demo_web_shows_a_frame_with_overlays(webgl_browser, inspector_server) -> None:  # noqa: ANN001
+def test_demo_web_shows_a_frame_with_overlays(webgl_browser, inspector_server) -> None:
     port = free_port()
     t0 = time.monotonic()
     server = inspector_server(
