@@ -13,8 +13,9 @@ from functools import cache
 #: Version 2 added the predicted box, score and orientation to ``frame_scores``; version 3 the
 #: frame range of an ``invalid`` verdict that covers only part of a stretch (``decisions``
 #: ``frame_start`` / ``frame_end``); version 4 the reviewer name each browser chose
-#: (``reviewer_names``). :data:`MIGRATIONS` upgrades older files in place.
-SCHEMA_VERSION = 4
+#: (``reviewer_names``); version 5 the per-frame evidence and label-error probability
+#: (``frame_evidence``). :data:`MIGRATIONS` upgrades older files in place.
+SCHEMA_VERSION = 5
 #: PRAGMA application_id of a review database ("HMDR").
 APPLICATION_ID = 0x484D4452
 
@@ -103,6 +104,36 @@ _REVIEWER_NAMES = """CREATE TABLE reviewer_names (
 ) WITHOUT ROWID"""
 SCHEMA += _REVIEWER_NAMES + ";\n"
 
+#: Version 5: every kept frame's evidence (one column per source, NULL where missing), its
+#: label-error probability and the calibration subset that gave it; replaced for a recording on
+#: each scoring (decisions live elsewhere and are never touched).
+_EVIDENCE_VALUE_COLUMNS = (
+    "imu_gyro_rad_s",
+    "imu_accel_m_s2",
+    "imu_motion_rad_s",
+    "omega_label_rad_s",
+    "omega_imu_rad_s",
+    "temporal_mm",
+    "label_jump",
+    "stereo",
+    "tip_error_mm",
+    "model_mahalanobis",
+    "model_along_mm",
+    "model_across_mm",
+)
+_FRAME_EVIDENCE = (
+    "CREATE TABLE frame_evidence (\n"
+    "    recording_id INTEGER NOT NULL REFERENCES recordings(id),\n"
+    "    frame_index INTEGER NOT NULL,\n"
+    "    model_id INTEGER REFERENCES models(id),\n"
+    + "".join(f"    {c} REAL,\n" for c in _EVIDENCE_VALUE_COLUMNS)
+    + "    probability REAL NOT NULL,\n"
+    "    subset TEXT NOT NULL,\n"
+    "    PRIMARY KEY (recording_id, frame_index)\n"
+    ") WITHOUT ROWID"
+)
+SCHEMA += _FRAME_EVIDENCE + ";\n"
+
 #: Columns added to ``frame_scores`` by version 2 (all nullable: rows scored before have none).
 _V2_SCORE_COLUMNS = (
     "score",
@@ -127,6 +158,7 @@ MIGRATIONS: dict[int, tuple[str, ...]] = {
         "ALTER TABLE decisions ADD COLUMN frame_end INTEGER",
     ),
     3: (_REVIEWER_NAMES,),
+    4: (_FRAME_EVIDENCE,),
 }
 
 

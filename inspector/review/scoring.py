@@ -4,10 +4,14 @@ Streaming and resumable: the kept frames of one recording are decoded (and, for 
 ``preprocess`` / ``infer``, resized into network inputs) in batches on a background thread while
 the model predicts the previous batch; each batch's predictions are committed to the
 review database (``frame_scores``) before the next one starts, so an interrupted run resumes at
-the first frame that model has not scored. When every frame is scored the rules
-(:mod:`inspector.review.rules`) run on the whole recording and :meth:`ReviewStore.sync_items`
-updates the queue; frames a reviewer already decided are not queued again, so re-scoring with a
-new model adds and updates items and never loses a decision.
+the first frame that model has not scored. When every frame is scored, each kept frame's evidence
+(:mod:`inspector.review.evidence`: controller IMU, temporal consistency, the model's
+disagreement, the rules of :mod:`inspector.review.rules`) and its calibrated label-error
+probability (:mod:`inspector.review.calibration`) are stored (``frame_evidence``), and
+:meth:`ReviewStore.sync_items` makes the queue the frames at or above the threshold, likeliest
+first; frames a reviewer already decided are not queued again, so re-scoring with a new model adds
+and updates items and never loses a decision. Without a model (``predictor=None``) only the
+model-free evidence counts.
 """
 
 from __future__ import annotations
@@ -26,7 +30,10 @@ from numpy.typing import NDArray
 from inspector.errors import RecordingError
 from inspector.recording.records import FrameLabel
 
-from .rules import RuleConfig, evaluate
+from .calibration import Calibration
+from .evidence_set import EvidenceSet, compute_evidence
+from .probability_queue import probability_stretches
+from .rules import RuleConfig
 from .store import ReviewStore, ScoreDetail
 
 log = logging.getLogger(__name__)
@@ -196,6 +203,15 @@ class ScoringSource(Protocol):
 
 @dataclass
 class ScoreSummary:
+    """What one scoring did.
+
+    Attributes:
+        subset: the evidence combination the probability came from (``imu+model``, ``imu``,
+            ``model``, ``none``).
+        min_probability: the threshold frames were queued at.
+        missing: the evidence sources this recording lacked (``imu``, ``model``).
+    """
+
     sequence_id: str
     kept: int
     predicted: int
@@ -204,6 +220,9 @@ class ScoreSummary:
     updated: int
     retired: int
     queued: int
+    subset: str = "none"
+    min_probability: float = 0.5
+    missing: tuple[str, ...] = ()
 
 
 def _prefetch(
@@ -251,36 +270,174 @@ def _prefetch(
                 t.join(0.05)
 
 
-def score_recording(
+@dataclass(frozen=True, eq=False)
+class RecordingEvidence:
+    """One recording, registered in the store, with every kept frame's evidence.
+
+    Attributes:
+        recording_id, model_id: its ids in the store (model None: no model ran).
+        arrays: its kept frames' labels.
+        evidence: the evidence of those frames.
+        predicted, resumed: frames the model predicted now / had predicted before.
+    """
+
+    recording_id: int
+    model_id: int | None
+    arrays: LabelArrays
+    evidence: EvidenceSet
+    predicted: int
+    resumed: int
+
+
+def recording_evidence(
     store: ReviewStore,
     source: ScoringSource,
-    predictor: TipPredictor,
+    predictor: TipPredictor | None,
     *,
     config: RuleConfig | None = None,
     batch_size: int = 16,
-    required_verdicts: int = 1,
     progress: Callable[[int], None] | None = None,
-) -> ScoreSummary:
-    """Predict every kept frame not yet scored by this model, then update the queue.
-
-    Args:
-        progress: called with the number of frames just predicted (e.g. ``tqdm.update``).
-    """
-    if hasattr(predictor, "bind") and getattr(source, "rig", None) is not None:
-        predictor.bind(source.rig)  # models that lift pixels to 3D need the recording's rig
-    stored = getattr(predictor, "predict_frames", None)
-    if callable(stored):
-        predictor.bind_source(source)  # type: ignore[attr-defined]
+) -> RecordingEvidence:
+    """Register the recording, predict the frames the model has not scored yet (resumable) and
+    compute every kept frame's evidence (nothing is queued; ``score-calibrate`` fits on this)."""
     config = config or RuleConfig()
     labels = source.labels()
     arrays = label_arrays(labels, triangulate=source.triangulate, path=source.path)
     n = len(arrays.frame_index)
     rec = store.add_recording(source.sequence_id, source.path, num_frames=len(labels))
     store.put_frames(rec.id, arrays.frame_index.tolist(), arrays.timestamps_ns.tolist())
-    model_id = store.model_id(predictor.name, predictor.checkpoint_sha256)
-    done = store.scored_frames(rec.id, model_id)
+    model_id = None
+    todo: list[int] = []
+    done: set[int] = set()
+    pred_all = None
     pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
-    todo = [int(f) for f in arrays.frame_index if int(f) not in done]
+    if predictor is not None:
+        model_id = store.model_id(predictor.name, predictor.checkpoint_sha256)
+        done = store.scored_frames(rec.id, model_id)
+        todo = [int(f) for f in arrays.frame_index if int(f) not in done]
+        _predict(
+            store, source, predictor, rec.id, model_id, todo, arrays, pos, batch_size, progress
+        )
+        pred_all = np.full((n, 3), np.nan)
+        for f, _err, xyz in store.scores(rec.id, model_id):
+            if xyz is not None and f in pos:
+                pred_all[pos[f]] = xyz
+    imu_of = getattr(source, "imu", None)
+    imu = imu_of() if callable(imu_of) else None
+    rig = getattr(source, "rig", None)
+    ev = compute_evidence(
+        arrays.frame_index,
+        arrays.timestamps_ns,
+        tip_cam0_m=arrays.tip_cam0_m,
+        T_vicon_tip=arrays.T_vicon_tip,
+        tip_triangulated_m=arrays.tip_triangulated_m,
+        imu=imu,
+        tip_pred_m=pred_all,
+        rig=rig if pred_all is not None else None,
+        stereo_threshold_mm=config.stereo_threshold_mm,
+        limits=config.limits,
+    )
+    return RecordingEvidence(rec.id, model_id, arrays, ev, len(todo), len(done))
+
+
+def score_recording(
+    store: ReviewStore,
+    source: ScoringSource,
+    predictor: TipPredictor | None,
+    *,
+    config: RuleConfig | None = None,
+    calibration: Calibration | None = None,
+    min_probability: float | None = None,
+    batch_size: int = 16,
+    required_verdicts: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> ScoreSummary:
+    """Predict every kept frame not yet scored by this model, weigh the evidence, update the queue.
+
+    Every kept frame's evidence (:func:`~.evidence_set.compute_evidence`: controller IMU,
+    temporal consistency, the model's disagreement, the label rules) and its label-error
+    probability (``calibration``, default the bundled one) are stored in ``frame_evidence``; the
+    frames at or above ``min_probability`` (default: the calibration's operating point for the
+    evidence this recording has) become the open queue, ordered by probability.
+
+    Args:
+        predictor: the model, or None (``score --no-model``): model-free evidence only.
+        progress: called with the number of frames just predicted (e.g. ``tqdm.update``).
+    """
+    config = config or RuleConfig()
+    calibration = calibration or Calibration.load()
+    prep = recording_evidence(
+        store, source, predictor, config=config, batch_size=batch_size, progress=progress
+    )
+    rec_id, model_id, arrays, ev = prep.recording_id, prep.model_id, prep.arrays, prep.evidence
+    n = len(arrays.frame_index)
+    fp = calibration.probability(ev)
+    store.put_evidence(rec_id, model_id, ev, fp.probability, fp.subset)
+    threshold = fp.min_probability if min_probability is None else float(min_probability)
+    exclude = np.zeros(n, bool)
+    for lo, hi in store.decided_frame_ranges(rec_id):
+        exclude |= (arrays.frame_index >= lo) & (arrays.frame_index <= hi)
+    stretches = probability_stretches(
+        arrays.frame_index,
+        arrays.timestamps_ns,
+        fp.probability,
+        fp.contributions,
+        min_probability=threshold,
+        err_mm=ev.tip_error_mm,
+        join_gap=config.join_gap,
+        max_stretch=config.max_stretch,
+        exclude=exclude,
+    )
+    counts = store.sync_items(
+        rec_id,
+        [s.as_dict() for s in stretches],
+        model_id=model_id,
+        required_verdicts=required_verdicts,
+    )
+    missing = [] if ev.has_imu else ["imu"]
+    if predictor is None:
+        missing.append("model")
+    log.info(
+        "%s: %d kept frames, %d predicted, %d queued at p >= %.3f (%s; evidence %s)",
+        source.sequence_id,
+        n,
+        prep.predicted,
+        len(stretches),
+        threshold,
+        counts,
+        fp.subset,
+    )
+    return ScoreSummary(
+        sequence_id=source.sequence_id,
+        kept=n,
+        predicted=prep.predicted,
+        resumed=prep.resumed,
+        queued=len(stretches),
+        subset=fp.subset,
+        min_probability=threshold,
+        missing=tuple(missing),
+        **counts,
+    )
+
+
+def _predict(
+    store: ReviewStore,
+    source: ScoringSource,
+    predictor: TipPredictor,
+    recording_id: int,
+    model_id: int,
+    todo: list[int],
+    arrays: LabelArrays,
+    pos: dict[int, int],
+    batch_size: int,
+    progress: Callable[[int], None] | None,
+) -> None:
+    """Predict the frames ``todo`` in batches, committing each batch's scores."""
+    if hasattr(predictor, "bind") and getattr(source, "rig", None) is not None:
+        predictor.bind(source.rig)  # models that lift pixels to 3D need the recording's rig
+    stored = getattr(predictor, "predict_frames", None)
+    if callable(stored):
+        predictor.bind_source(source)  # type: ignore[attr-defined]
     batches = [todo[i : i + batch_size] for i in range(0, len(todo), batch_size)]
     # A predictor that splits preprocessing from inference gets it done on the decode thread.
     prepare = getattr(predictor, "preprocess", None)
@@ -308,7 +465,7 @@ def score_recording(
         gt = arrays.tip_cam0_m[[pos[f] for f in frames]]
         err = np.linalg.norm(gt - pred, axis=1) * 1000.0
         store.put_scores(
-            rec.id,
+            recording_id,
             model_id,
             [
                 (
@@ -322,42 +479,3 @@ def score_recording(
         )
         if progress is not None:
             progress(len(frames))
-    pred_all = np.full((n, 3), np.nan)
-    for f, _err, xyz in store.scores(rec.id, model_id):
-        if xyz is not None and f in pos:
-            pred_all[pos[f]] = xyz
-    exclude = np.zeros(n, bool)
-    for lo, hi in store.decided_frame_ranges(rec.id):
-        exclude |= (arrays.frame_index >= lo) & (arrays.frame_index <= hi)
-    stretches, _sev, _err = evaluate(
-        arrays.frame_index,
-        arrays.timestamps_ns,
-        tip_gt_m=arrays.tip_cam0_m,
-        tip_pred_m=pred_all,
-        T_vicon_tip=arrays.T_vicon_tip,
-        tip_triangulated_m=arrays.tip_triangulated_m,
-        config=config,
-        exclude=exclude,
-    )
-    counts = store.sync_items(
-        rec.id,
-        [s.as_dict() for s in stretches],
-        model_id=model_id,
-        required_verdicts=required_verdicts,
-    )
-    log.info(
-        "%s: %d kept frames, %d predicted, %d queued (%s)",
-        source.sequence_id,
-        n,
-        len(todo),
-        len(stretches),
-        counts,
-    )
-    return ScoreSummary(
-        sequence_id=source.sequence_id,
-        kept=n,
-        predicted=len(todo),
-        resumed=len(done),
-        queued=len(stretches),
-        **counts,
-    )

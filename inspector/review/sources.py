@@ -18,12 +18,16 @@ from inspector.geometry.rig import StereoRig
 from inspector.labelling.cube import hand_cube_from_metadata
 from inspector.recording import SequenceReader
 from inspector.recording.records import FrameLabel
+from inspector.recording.schema import TOPIC_IMU_CONTROLLER
+from inspector.tracking.inputs import ImuSeries
+from inspector.tracking.streams import read_imu
 
 LABELS_TOPIC = "/labels"
 
 
 class RecordingSource:
-    """One labelled recording: its labels, image pairs and rig (a :class:`ScoringSource`).
+    """One labelled recording: its labels, image pairs, rig and controller IMU (a
+    :class:`ScoringSource`).
 
     Raises:
         RecordingError: not a labelled recording (no ``/labels``), or unreadable.
@@ -88,6 +92,11 @@ class RecordingSource:
 
     def triangulate(self, uv0: NDArray, uv1: NDArray) -> NDArray[np.float64]:
         return self.rig.triangulate(uv0, uv1).points
+
+    def imu(self) -> ImuSeries | None:
+        """``/imu/controller`` (tip frame, camera clock), or None when the recording has none."""
+        with self._lock:
+            return read_imu(self.reader, TOPIC_IMU_CONTROLLER, "tip")
 
     def close(self) -> None:
         self.reader.close()

@@ -10,6 +10,8 @@ class over the same connection:
   camera-clock timestamp, for the export) and ``models``;
 - :class:`~.scores.ScoreTable`: ``frame_scores`` (which model scored which frame, its
   prediction and 3D tip error; scoring resumes where it stopped);
+- :class:`~.evidence_table.EvidenceTable`: ``frame_evidence`` (each kept frame's evidence per
+  source and its label-error probability, replaced on each scoring);
 - :class:`~.queue.Queue`: ``items`` (the queue: one item per stretch of frames, with rules,
   error, priority, status and a claim with a lease);
 - :class:`~.decisions.DecisionLog`: ``decisions`` (append-only verdicts; undo appends);
@@ -31,6 +33,7 @@ from pathlib import Path
 from .catalog import Catalog
 from .connection import StoreConnection
 from .decisions import DecisionLog
+from .evidence_table import EvidenceTable
 from .queue import Queue
 from .records import DECISIVE as DECISIVE
 from .records import DEFAULT_LEASE_S as DEFAULT_LEASE_S
@@ -62,8 +65,8 @@ class ReviewStore:
         clock_ns: the clock for leases and decision times (tests pass a fake one).
 
     The tables' methods are offered directly (``store.claim_next(...)``); each belongs to one of
-    :attr:`catalog`, :attr:`score_table`, :attr:`queue`, :attr:`decision_log` and
-    :attr:`reviewer_names`.
+    :attr:`catalog`, :attr:`score_table`, :attr:`evidence_table`, :attr:`queue`,
+    :attr:`decision_log` and :attr:`reviewer_names`.
     """
 
     def __init__(
@@ -85,6 +88,7 @@ class ReviewStore:
         self.path = self.conn.path
         self.catalog = Catalog(self.conn)
         self.score_table = ScoreTable(self.conn)
+        self.evidence_table = EvidenceTable(self.conn)
         self.queue = Queue(self.conn)
         self.decision_log = DecisionLog(self.conn)
         self.reviewer_names = ReviewerNames(self.conn)
@@ -103,6 +107,9 @@ class ReviewStore:
         self.put_scores = self.score_table.put_scores
         self.score_detail = self.score_table.score_detail
         self.scores = self.score_table.scores
+        # evidence
+        self.put_evidence = self.evidence_table.put_evidence
+        self.evidence = self.evidence_table.evidence
         # the queue
         self.sync_items = self.queue.sync_items
         self.decided_frame_ranges = self.queue.decided_frame_ranges
