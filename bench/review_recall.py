@@ -1,20 +1,30 @@
-"""Recall and precision of the review queue against the simulator's truth.
+"""How well the review queue finds label errors, against the simulator's truth (held-out users).
 
-For each labelled recording (``inspector synth`` then ``inspector label``; the labelled file
-carries the simulator's ``/truth/frame``), a kept frame is *faulty* when its label's tip is more
-than ``--fault-mm`` (default 30 mm, the paper's 3 cm) from the true tip. The queue is built
-exactly as ``inspector score`` builds it (:func:`inspector.review.scoring.score_recording`) into a
-fresh database; then
+For each labelled simulated capture (``inspector synth`` then ``inspector label``; the labelled
+file carries the simulator's ``/truth/frame``), a kept frame is *faulty* when its label's tip is
+more than ``--fault-mm`` (default 30 mm, the paper's 3 cm) from the true tip. Each capture is
+scored exactly as ``inspector score`` scores it (:func:`inspector.review.scoring.score_recording`)
+twice, into fresh databases: with the model (``--ckpt``, default the bundled one) and with
+``--no-model``. From the stored per-frame probabilities and the queue this prints, over all
+captures:
 
-- recall = faulty kept frames inside a queued item / faulty kept frames;
-- item precision = queued items holding at least one faulty frame / queued items;
-- frame precision = faulty frames among the frames of queued items / frames of queued items.
+- the precision-recall curve of the label-error probability (with and without the model) and of
+  the paper's rule 3 alone (the 3D error against the model, ranked by itself), on the same kept
+  frames, with the area under each (average precision); ``--png`` draws them;
+- at ``score``'s default operating point: recall (faulty kept frames inside a queued item / all
+  faulty kept frames), frame precision (faulty frames / frames in queued items), items;
+- reviewer frames per true fault found (frames a reviewer must look at / faulty frames caught),
+  for the new queue and for today's (the rules of ``inspector.review.rules`` with the paper's
+  rule 3 at 30 mm, as ``score`` queued before the probability);
+- faulty frames by the simulator's state, and the frames with a small label error (10 mm to
+  ``--fault-mm``: drifts that must *not* be queued) that were queued.
 
-With ``--ckpt`` the model is that checkpoint (the bundled one: ``model/weights/*.pt``); with
-``--rules-only`` only the model-free rules run (label jumps, stereo disagreement), which shows
-what the queue catches before any model exists. Labels never read the truth; only this script does.
+The calibration must not have seen these users: captures of a user listed in the calibration's
+``trained_on.users`` are refused. Labels never read the truth; only this script (and
+``score-calibrate``) does.
 
-Usage: ``.venv/bin/python bench/review_recall.py LABELLED.mcap... (--ckpt CKPT | --rules-only)``
+Usage: ``.venv/bin/python bench/review_recall.py HELDOUT_LABELLED... [--ckpt CKPT]
+[--calibration FILE] [--png docs/images/label_error_pr.png]``
 """
 
 from __future__ import annotations
@@ -30,99 +40,214 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from inspector.recording import SequenceReader  # noqa: E402
+from inspector.commands.model import DEFAULT_CKPT  # noqa: E402
+from inspector.review.calibration import Calibration  # noqa: E402
 from inspector.review.rules import RuleConfig, evaluate  # noqa: E402
 from inspector.review.scoring import label_arrays, score_recording  # noqa: E402
 from inspector.review.sources import RecordingSource  # noqa: E402
 from inspector.review.store import ReviewStore  # noqa: E402
+from inspector.review.truth import label_truth  # noqa: E402
 
 
 def truth_errors(path: Path) -> tuple[dict[int, float], dict[int, str]]:
     """Per frame: |label tip - true tip| in mm (kept frames) and the simulator's vicon_state."""
-    with SequenceReader(path) as r:
-        truth = {int(t["frame_index"]): t for _ts, t in r.json_messages("/truth/frame")}
-        labels = list(r.labels())
-    if not truth:
-        raise SystemExit(f"{path}: no /truth/frame (not a simulated capture)")
-    err, state = {}, {}
-    for lab in labels:
-        i = lab.frame_index
-        state[i] = truth[i]["vicon_state"]
-        if not lab.kept:
-            continue
-        a = lab.tip_cam0
-        b = np.reshape(truth[i]["T_cam0_tip"], (4, 4))[:3, 3]
-        err[i] = float(np.linalg.norm(a - b) * 1000)
-    return err, state
+    t = label_truth(path)
+    return t.err_mm, t.state
 
 
-def queued_spans(path: Path, db_dir: Path, ckpt: Path | None, config: RuleConfig) -> list:
-    if ckpt is not None:
-        from inspector.review.predictor import CheckpointPredictor
+def pr_curve(score: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """(recall, precision, average precision) of ranking by ``score`` (NaN ranks last)."""
+    s = np.nan_to_num(score, nan=-np.inf)
+    order = np.argsort(-s, kind="stable")
+    ys = y[order]
+    tp = np.cumsum(ys)
+    k = np.arange(1, len(ys) + 1)
+    # Only the last of tied scores is an operating point.
+    last = np.r_[s[order][1:] != s[order][:-1], True]
+    recall = tp[last] / max(y.sum(), 1)
+    precision = tp[last] / k[last]
+    ap = float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
+    return recall, precision, ap
 
-        src = RecordingSource(path)
-        with ReviewStore(db_dir / f"{path.stem}.sqlite", create=True) as store:
-            score_recording(store, src, CheckpointPredictor(ckpt), config=config)
-            spans = [(i.frame_start, i.frame_end, i.rules) for i in store.items(status="open")]
-        src.close()
-        return spans
-    src = RecordingSource(path)
-    arrays = label_arrays(src.labels(), triangulate=src.triangulate, path=path)
-    src.close()
-    stretches, _, _ = evaluate(
-        arrays.frame_index,
-        arrays.timestamps_ns,
-        tip_gt_m=arrays.tip_cam0_m,
-        T_vicon_tip=arrays.T_vicon_tip,
-        tip_triangulated_m=arrays.tip_triangulated_m,
-        config=config,
-    )
-    return [(s.frame_start, s.frame_end, s.rules) for s in stretches]
+
+class Tally:
+    """Frames queued and caught for one queue over all captures."""
+
+    def __init__(self) -> None:
+        self.items = self.items_true = self.frames = self.frames_true = 0
+        self.faulty = self.caught = self.small_queued = self.small = 0
+        self.by_state: Counter = Counter()
+        self.caught_by_state: Counter = Counter()
+
+    def add(self, spans, err: dict[int, float], state: dict[int, str], fault_mm: float) -> None:
+        faulty = {i for i, e in err.items() if e > fault_mm}
+        small = {i for i, e in err.items() if 10.0 < e <= fault_mm}
+        queued = {f for lo, hi in spans for f in range(lo, hi + 1) if f in err}
+        self.items += len(spans)
+        self.items_true += sum(any(f in faulty for f in range(lo, hi + 1)) for lo, hi in spans)
+        self.frames += len(queued)
+        self.frames_true += len(queued & faulty)
+        self.faulty += len(faulty)
+        self.caught += len(faulty & queued)
+        self.small += len(small)
+        self.small_queued += len(small & queued)
+        for f in faulty:
+            self.by_state[state[f]] += 1
+            self.caught_by_state[state[f]] += f in queued
+
+    def line(self, name: str) -> str:
+        rec = self.caught / max(self.faulty, 1)
+        prec = self.frames_true / max(self.frames, 1)
+        per = self.frames / max(self.caught, 1)
+        return (
+            f"| {name} | {self.caught}/{self.faulty} = {rec:.3f} | {self.frames_true}/"
+            f"{self.frames} = {prec:.3f} | {self.items_true}/{self.items} | {per:.2f} | "
+            f"{self.small_queued}/{self.small} |"
+        )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recordings", nargs="+", type=Path)
-    g = ap.add_mutually_exclusive_group(required=True)
-    g.add_argument("--ckpt", type=Path)
-    g.add_argument("--rules-only", action="store_true")
+    ap.add_argument("--ckpt", type=Path, default=DEFAULT_CKPT)
+    ap.add_argument("--calibration", type=Path, default=None)
     ap.add_argument("--fault-mm", type=float, default=30.0)
-    ap.add_argument("--threshold-mm", type=float, default=30.0)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--png", type=Path, default=None, help="draw the precision-recall curves")
+    ap.add_argument("--db-dir", type=Path, default=None, help="keep the databases here")
     args = ap.parse_args()
-    config = RuleConfig(threshold_mm=args.threshold_mm)
-    n_faulty = n_caught = n_items = n_items_true = n_qframes = n_qframes_true = 0
-    by_state: Counter = Counter()
-    caught_by_state: Counter = Counter()
-    with tempfile.TemporaryDirectory() as d:
+    from inspector.review.predictor import CheckpointPredictor
+
+    cal = Calibration.load(args.calibration)
+    trained = set(cal.trained_on.get("users", []))
+    truths = {p: label_truth(p) for p in args.recordings}
+    clash = sorted({t.user for t in truths.values() if t.user in trained})
+    if clash:
+        raise SystemExit(f"users {clash} were used to fit the calibration: not held out")
+    predictor = CheckpointPredictor(args.ckpt, threads=args.threads)
+    config = RuleConfig()
+    tallies = {k: Tally() for k in ("today", "model", "no_model")}
+    scores: dict[str, list[np.ndarray]] = {"model": [], "no_model": [], "rule3": []}
+    ys: list[np.ndarray] = []
+    points = {}
+    combos: Counter = Counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        d = args.db_dir or Path(tmp)
+        d.mkdir(parents=True, exist_ok=True)
         for path in args.recordings:
-            err, state = truth_errors(path)
-            faulty = {i for i, e in err.items() if e > args.fault_mm}
-            spans = queued_spans(path, Path(d), args.ckpt, config)
-            queued = {f for lo, hi, _ in spans for f in range(lo, hi + 1) if f in err}
-            n_faulty += len(faulty)
-            n_caught += len(faulty & queued)
-            for f in faulty:
-                by_state[state[f]] += 1
-                caught_by_state[state[f]] += f in queued
-            n_items += len(spans)
-            n_items_true += sum(any(f in faulty for f in range(lo, hi + 1)) for lo, hi, _ in spans)
-            n_qframes += len(queued)
-            n_qframes_true += len(queued & faulty)
-            print(
-                f"{path.name}: {len(err)} kept frames, {len(faulty)} faulty (> "
-                f"{args.fault_mm:.0f} mm), {len(spans)} items, {len(faulty & queued)} caught"
+            truth = truths[path]
+            err, state = truth.err_mm, truth.state
+            combos[(truth.session.get("controller"), truth.session.get("lighting"))] += 1
+            for key, pred in (("model", predictor), ("no_model", None)):
+                db = d / f"{path.stem}.{key}.sqlite"
+                src = RecordingSource(path)
+                with ReviewStore(db, create=True) as store:
+                    s = score_recording(store, src, pred, config=config, calibration=cal)
+                    rec = store.recordings()[0]
+                    spans = [(i.frame_start, i.frame_end) for i in store.items(status="open")]
+                    stored = store.evidence(rec.id)
+                    assert stored is not None
+                    if key == "model":
+                        arrays = label_arrays(src.labels(), triangulate=src.triangulate)
+                        pred_all = np.full((len(arrays.frame_index), 3), np.nan)
+                        pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
+                        for f, _e, xyz in store.scores(
+                            rec.id, store.model_id(predictor.name, predictor.checkpoint_sha256)
+                        ):
+                            if xyz is not None:
+                                pred_all[pos[f]] = xyz
+                        old, _sev, _err = evaluate(
+                            arrays.frame_index,
+                            arrays.timestamps_ns,
+                            tip_gt_m=arrays.tip_cam0_m,
+                            tip_pred_m=pred_all,
+                            T_vicon_tip=arrays.T_vicon_tip,
+                            tip_triangulated_m=arrays.tip_triangulated_m,
+                            config=config,
+                        )
+                        tallies["today"].add(
+                            [(o.frame_start, o.frame_end) for o in old], err, state, args.fault_mm
+                        )
+                        scores["rule3"].append(stored.evidence.tip_error_mm)
+                        ys.append(
+                            np.array(
+                                [err[int(f)] > args.fault_mm for f in stored.evidence.frame_index]
+                            )
+                        )
+                src.close()
+                tallies[key].add(spans, err, state, args.fault_mm)
+                scores[key].append(stored.probability)
+                points[key] = s.min_probability
+                print(
+                    f"{path.name} [{key}]: {s.kept} kept, "
+                    f"{sum(e > args.fault_mm for e in err.values())} faulty, {s.queued} items "
+                    f"({s.subset}, p >= {s.min_probability:.3f})"
+                )
+    y = np.concatenate(ys)
+    print(
+        f"\n{len(args.recordings)} held-out captures, users "
+        f"{sorted({t.user for t in truths.values()})}; (controller, lighting): "
+        + ", ".join(f"{c}/{lg} {n}" for (c, lg), n in sorted(combos.items()))
+    )
+    print(f"{len(y)} kept frames, {int(y.sum())} faulty (> {args.fault_mm:.0f} mm)\n")
+    curves = {}
+    names = {
+        "model": "label-error probability, bundled model",
+        "no_model": "label-error probability, no model",
+        "rule3": "paper's rule 3 alone (3D error)",
+    }
+    for key in ("model", "no_model", "rule3"):
+        curves[key] = pr_curve(np.concatenate(scores[key]), y)
+        print(f"area under the precision-recall curve, {names[key]}: {curves[key][2]:.4f}")
+    print(
+        "\n| queue | recall | frame precision | items with a fault | reviewer frames per "
+        "fault found | small errors (10-30 mm) queued |"
+    )
+    print("|---|---|---|---|---|---|")
+    print(tallies["today"].line("today's (rules + rule 3 at 30 mm)"))
+    print(tallies["model"].line(f"probability >= {points['model']:.3f}, bundled model"))
+    print(tallies["no_model"].line(f"probability >= {points['no_model']:.3f}, no model"))
+    for key in ("today", "model", "no_model"):
+        t = tallies[key]
+        print(
+            f"{key}: faulty frames by simulator state (caught/all): "
+            + ", ".join(f"{k} {t.caught_by_state[k]}/{v}" for k, v in sorted(t.by_state.items()))
+        )
+    if args.png is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from inspector.outputs import atomic_output
+
+        fig, ax = plt.subplots(figsize=(6, 4.5), dpi=120)
+        for key, style in (("model", "-"), ("no_model", "--"), ("rule3", ":")):
+            r, p, a = curves[key]
+            ax.plot(r, p, style, label=f"{names[key]} (AP {a:.3f})")
+        for key, marker in (("model", "o"), ("no_model", "s")):
+            t = tallies[key]
+            ax.plot(
+                t.caught / max(t.faulty, 1),
+                t.frames_true / max(t.frames, 1),
+                marker,
+                color="k",
+                label=f"score's default point ({'no model' if key == 'no_model' else 'model'})",
             )
-    mode = f"model {args.ckpt}" if args.ckpt else "rules only (no model)"
-    print(
-        f"queue ({mode}): recall {n_caught}/{n_faulty} = "
-        f"{n_caught / max(n_faulty, 1):.3f}; item precision {n_items_true}/{n_items} = "
-        f"{n_items_true / max(n_items, 1):.3f}; frame precision {n_qframes_true}/{n_qframes} = "
-        f"{n_qframes_true / max(n_qframes, 1):.3f}"
-    )
-    print(
-        "faulty frames by simulator state (caught/all): "
-        + ", ".join(f"{k} {caught_by_state[k]}/{v}" for k, v in sorted(by_state.items()))
-    )
+        ax.axhline(0.8, color="grey", lw=0.5)
+        ax.axvline(0.95, color="grey", lw=0.5)
+        ax.set_xlabel("recall (faulty kept frames)")
+        ax.set_ylabel("frame precision")
+        ax.set_xlim(0, 1.01)
+        ax.set_ylim(0, 1.01)
+        ax.set_title(
+            f"label errors > {args.fault_mm:.0f} mm, {len(args.recordings)} held-out captures"
+        )
+        ax.legend(fontsize=7, loc="lower left")
+        fig.tight_layout()
+        with atomic_output(args.png) as tmp_png:
+            fig.savefig(tmp_png, format="png")
+        print(f"wrote {args.png}")
 
 
 if __name__ == "__main__":

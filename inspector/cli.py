@@ -51,7 +51,12 @@ COMMANDS: list[tuple[str, str, str]] = [
         "fuse per-frame predictions with the controller and headset IMUs (REC.track-NAME.mcap)",
     ),
     ("audit", "audit", "integrated gradients: do visible markers drive SSD-AF? (or --summary)"),
-    ("score", "review", "predict labelled recordings and queue suspicious frames for review"),
+    ("score", "review", "weigh each label's evidence and queue the likely label errors for review"),
+    (
+        "score-calibrate",
+        "review",
+        "fit the label-error probability on simulated captures (their truth) into a JSON file",
+    ),
     ("review", "review", "review the queued frames in the browser (viser app)"),
     ("export", "review", "write the cleaned manifest and HOT3D-style masks from the review"),
 ]

@@ -22,12 +22,14 @@ TOKEN_ENV = "INSPECTOR_REVIEW_TOKEN"
 
 
 def configure(name: str, parser: argparse.ArgumentParser) -> None:
-    if name == "score":
+    if name in ("score", "score-calibrate"):
         parser.add_argument(
             "recordings", nargs="+", type=Path, help="labelled .mcap recordings or folders of them"
         )
-        model = parser.add_mutually_exclusive_group(required=True)
-        model.add_argument("--ckpt", type=Path, help="model checkpoint")
+        model = parser.add_mutually_exclusive_group()
+        model.add_argument(
+            "--ckpt", type=Path, default=None, help="model checkpoint (default: the bundled one)"
+        )
         model.add_argument(
             "--pred",
             type=Path,
@@ -36,8 +38,18 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             help="predictions files instead of a checkpoint (inspector predict or inspector "
             "track), one per recording, matched by sequence",
         )
+        model.add_argument(
+            "--no-model",
+            action="store_true",
+            help="no model: weigh the model-free evidence only (controller IMU, temporal "
+            "consistency, label rules)",
+        )
         parser.add_argument(
-            "--db", type=Path, required=True, help="review database (created if missing)"
+            "--db",
+            type=Path,
+            required=True,
+            help="review database (created if missing; score-calibrate keeps the model's "
+            "predictions there, so a second fit does not predict again)",
         )
         parser.add_argument(
             "--threshold-mm",
@@ -57,7 +69,39 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             "--double-review", action="store_true", help="new items need two agreeing verdicts"
         )
         parser.add_argument("--threads", type=int, default=None, help="torch threads")
-        parser.set_defaults(func=_score)
+        if name == "score":
+            parser.add_argument(
+                "--calibration",
+                type=Path,
+                default=None,
+                help="label-error calibration file (default: the bundled "
+                "model/weights/label_error_calibration.json; refit with score-calibrate)",
+            )
+            parser.add_argument(
+                "--min-probability",
+                type=float,
+                default=None,
+                help="queue frames whose label-error probability is at least this (default: "
+                "the calibration's operating point for the evidence a recording has)",
+            )
+            parser.set_defaults(func=_score)
+        else:
+            parser.add_argument(
+                "-o", "--output", type=Path, required=True, help="calibration JSON to write"
+            )
+            parser.add_argument(
+                "--fault-mm",
+                type=float,
+                default=30.0,
+                help="a label this far from the simulator's true tip is an error (paper: 30 mm)",
+            )
+            parser.add_argument(
+                "--target-recall",
+                type=float,
+                default=0.97,
+                help="recall on these captures that the default operating point keeps",
+            )
+            parser.set_defaults(func=_score_calibrate)
     elif name == "review":
         parser.add_argument("--db", type=Path, required=True, help="review database")
         parser.add_argument("--port", type=int, default=8080)
@@ -131,18 +175,10 @@ def _expand(paths: list[Path]) -> list[Path]:
     return out
 
 
-def _score(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from inspector.review.predictor import CheckpointPredictor
-    from inspector.review.rules import RuleConfig
-    from inspector.review.scoring import score_recording
-    from inspector.review.sources import RecordingSource
-    from inspector.review.store import ReviewStore
-
-    if args.threshold_mm <= 0 or args.batch_size < 1:
-        raise InputError("--threshold-mm must be positive and --batch-size at least 1")
-    recordings = _expand(args.recordings)
+def _predictor(args: argparse.Namespace, recordings: list[Path]):
+    """The model of ``--ckpt`` (default: the bundled one) or ``--pred``; None with --no-model."""
+    if args.no_model:
+        return None
     if args.pred:
         from inspector.review.sources import sequence_id_of
         from inspector.review.stored import StoredPredictions
@@ -150,8 +186,33 @@ def _score(args: argparse.Namespace) -> int:
         predictor = StoredPredictions(args.pred)
         for path in recordings:  # before any work: every recording needs its file
             predictor.require(sequence_id_of(path), path)
-    else:
-        predictor = CheckpointPredictor(args.ckpt, threads=args.threads)
+        return predictor
+    from inspector.commands.model import DEFAULT_CKPT
+    from inspector.review.predictor import CheckpointPredictor
+
+    return CheckpointPredictor(args.ckpt or DEFAULT_CKPT, threads=args.threads)
+
+
+def _check_score_args(args: argparse.Namespace) -> None:
+    if args.threshold_mm <= 0 or args.batch_size < 1:
+        raise InputError("--threshold-mm must be positive and --batch-size at least 1")
+
+
+def _score(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from inspector.review.calibration import Calibration
+    from inspector.review.rules import RuleConfig
+    from inspector.review.scoring import score_recording
+    from inspector.review.sources import RecordingSource
+    from inspector.review.store import ReviewStore
+
+    _check_score_args(args)
+    if args.min_probability is not None and not 0.0 <= args.min_probability <= 1.0:
+        raise InputError(f"--min-probability must be between 0 and 1, got {args.min_probability}")
+    recordings = _expand(args.recordings)
+    calibration = Calibration.load(args.calibration)
+    predictor = _predictor(args, recordings)
     config = RuleConfig(
         threshold_mm=args.threshold_mm, stereo_threshold_mm=args.stereo_threshold_mm
     )
@@ -167,19 +228,108 @@ def _score(args: argparse.Namespace) -> int:
                         src,
                         predictor,
                         config=config,
+                        calibration=calibration,
+                        min_probability=args.min_probability,
                         batch_size=args.batch_size,
                         required_verdicts=2 if args.double_review else 1,
                         progress=bar.update,
                     )
             finally:
                 src.close()
+            missing = ""
+            if s.missing:
+                missing = "; missing evidence: " + ", ".join(
+                    "no /imu/controller" if m == "imu" else "no model (--no-model)"
+                    for m in s.missing
+                )
             print(
                 f"{path}: {s.kept} kept frames ({s.predicted} predicted, {s.resumed} already "
-                f"scored); {s.queued} items queued (+{s.added} new, {s.updated} updated, "
+                f"scored); evidence {s.subset}{missing}; {s.queued} items queued at label-error "
+                f"probability >= {s.min_probability:.3f} (+{s.added} new, {s.updated} updated, "
                 f"{s.retired} retired)"
             )
         p = store.progress()
     print(f"{args.db}: {p['remaining']} items to review, {p['reviewed']} reviewed")
+    return 0
+
+
+def _score_calibrate(args: argparse.Namespace) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from inspector.outputs import check_output
+    from inspector.review.calibration import fit_calibration
+    from inspector.review.rules import RuleConfig
+    from inspector.review.scoring import recording_evidence
+    from inspector.review.sources import RecordingSource
+    from inspector.review.store import ReviewStore
+    from inspector.review.truth import label_truth
+
+    _check_score_args(args)
+    if args.fault_mm <= 0 or not 0.0 < args.target_recall <= 1.0:
+        raise InputError("--fault-mm must be positive and --target-recall in (0, 1]")
+    recordings = _expand(args.recordings)
+    check_output(args.output, inputs=recordings)
+    truths = [label_truth(p) for p in recordings]  # before any work: all must be simulated
+    predictor = _predictor(args, recordings)
+    if predictor is None:
+        raise InputError(
+            "score-calibrate fits the model's evidence too: give --ckpt or --pred (or leave "
+            "both out for the bundled model)"
+        )
+    config = RuleConfig(
+        threshold_mm=args.threshold_mm, stereo_threshold_mm=args.stereo_threshold_mm
+    )
+    sets, faulty = [], []
+    with ReviewStore(args.db, create=True) as store:
+        for path, truth in zip(recordings, truths, strict=True):
+            src = RecordingSource(path)
+            try:
+                with tqdm(
+                    total=len(src.labels()), desc=path.name, unit="frame", leave=False
+                ) as bar:
+                    prep = recording_evidence(
+                        store,
+                        src,
+                        predictor,
+                        config=config,
+                        batch_size=args.batch_size,
+                        progress=bar.update,
+                    )
+            finally:
+                src.close()
+            if not prep.evidence.has_imu:
+                raise InputError(
+                    "no /imu/controller: calibration captures need every evidence source",
+                    path=path,
+                )
+            sets.append(prep.evidence)
+            faulty.append(
+                np.array([truth.err_mm[int(f)] > args.fault_mm for f in prep.evidence.frame_index])
+            )
+    users = sorted({t.user for t in truths if t.user is not None})
+    cal = fit_calibration(
+        sets,
+        faulty,
+        fault_mm=args.fault_mm,
+        target_recall=args.target_recall,
+        trained_on={
+            "users": users,
+            "captures": [p.name for p in recordings],
+            "model": getattr(predictor, "name", None),
+            "checkpoint_sha256": getattr(predictor, "checkpoint_sha256", None),
+            "command": "inspector score-calibrate",
+        },
+    )
+    cal.save(args.output)
+    for name, m in cal.models.items():
+        t = m.train
+        print(
+            f"{name}: default min probability {m.min_probability:.4f}: recall "
+            f"{t['recall']:.3f}, frame precision {t['precision']:.3f} on {int(t['frames'])} "
+            f"training frames ({int(t['faulty'])} faulty)"
+        )
+    print(f"wrote {args.output} (users {users}, {len(recordings)} captures)")
     return 0
 
 

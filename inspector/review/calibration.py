@@ -284,31 +284,50 @@ class Calibration:
         X = feature_matrix(ev, feats)
         w = np.asarray(m.weights, np.float64)
         terms = X * w[None, :]
-        z = m.bias + terms.sum(axis=1)
-        p = 1.0 / (1.0 + np.exp(-z))
+        p = _sigmoid(m.bias + terms.sum(axis=1))
         return FrameProbability(
             p, {f.name: terms[:, k] for k, f in enumerate(feats)}, name, m.min_probability
         )
 
 
 def _fit_logistic(X: FloatArray, y: NDArray[np.bool_], *, ridge: float) -> tuple[FloatArray, float]:
-    """Weights and bias by Newton's method (IRLS) with an L2 penalty on the weights."""
+    """Weights and bias by damped Newton steps (step halving on the penalised log-likelihood)
+    with an L2 penalty ``ridge`` on the weights."""
     n, d = X.shape
     A = np.hstack([X, np.ones((n, 1))])
+    yf = y.astype(np.float64)
     beta = np.zeros(d + 1)
-    beta[-1] = math.log(max(y.mean(), 1e-6) / max(1 - y.mean(), 1e-6))
+    beta[-1] = math.log(max(yf.mean(), 1e-6) / max(1 - yf.mean(), 1e-6))
     P = np.eye(d + 1) * ridge
     P[-1, -1] = 0.0
-    for _ in range(50):
-        z = np.clip(A @ beta, -30, 30)
-        p = 1.0 / (1.0 + np.exp(-z))
-        g = A.T @ (p - y) + P @ beta
+
+    def loss(b: FloatArray) -> float:
+        z = A @ b
+        return float(np.sum(np.logaddexp(0.0, z) - yf * z) + 0.5 * b @ P @ b)
+
+    cur = loss(beta)
+    for _ in range(100):
+        p = _sigmoid(A @ beta)
+        g = A.T @ (p - yf) + P @ beta
         H = (A * (p * (1 - p))[:, None]).T @ A + P + 1e-9 * np.eye(d + 1)
         step = np.linalg.solve(H, g)
-        beta -= step
-        if np.max(np.abs(step)) < 1e-8:
+        t = 1.0
+        while t > 1e-6:
+            new = beta - t * step
+            val = loss(new)
+            if val <= cur:
+                break
+            t *= 0.5
+        if t <= 1e-6:
+            break
+        beta, gain, cur = new, cur - val, val
+        if gain < 1e-10 * max(1.0, abs(cur)):
             break
     return beta[:-1], float(beta[-1])
+
+
+def _sigmoid(z: FloatArray) -> FloatArray:
+    return 0.5 * (1.0 + np.tanh(0.5 * z))
 
 
 def operating_point(p: FloatArray, y: NDArray[np.bool_], *, target_recall: float) -> float:
@@ -355,8 +374,7 @@ def fit_calibration(
             w2, b = _fit_logistic(X[:, keep], y, ridge=ridge)
             w = np.zeros(len(feats))
             w[keep] = w2
-        z = b + X @ w
-        p = 1.0 / (1.0 + np.exp(-z))
+        p = _sigmoid(b + X @ w)
         t = operating_point(p, y, target_recall=target_recall)
         q = p >= t
         models[name] = SubsetModel(
