@@ -21,6 +21,8 @@ from inspector.recording.records import FrameLabel
 from inspector.views.safe_text import escape
 
 from . import render
+from .evidence_table import StoredEvidence
+from .evidence_view import evidence_markdown, imu_plot_data
 from .gui import ReviewGui, item_markdown, progress_markdown
 from .heatmaps import AuditHeatmaps
 from .records import Item
@@ -30,6 +32,8 @@ from .store import ReviewStore
 
 #: Frames of the filmstrip before and after the current one.
 STRIP_HALF = 5
+#: Frames before and after an item whose evidence the IMU plot shows.
+PLOT_HALF = 45
 
 
 class ItemDisplay:
@@ -56,6 +60,7 @@ class ItemDisplay:
         self.gui, self.scene, self.store = gui, scene, store
         self.sources, self.heatmaps = sources, heatmaps
         self.neighbours = int(neighbours)
+        self._evidence: tuple[int, StoredEvidence | None] | None = None
 
     def progress(self) -> None:
         self.gui.progress.content = progress_markdown(self.store.progress())
@@ -86,12 +91,47 @@ class ItemDisplay:
         )
         errs = [(e, f) for f, e, _ in scores if e is not None]
         if errs:
-            frame = max(errs)[1]  # open on the worst frame of the stretch
+            frame = max(errs)[1]  # open on the worst frame of the stretch (no evidence stored)
+        stored = self.store.evidence(
+            item.recording_id,
+            frame_start=item.frame_start - PLOT_HALF,
+            frame_end=item.frame_end + PLOT_HALF,
+        )
+        self._evidence = (item.id, stored)
+        if stored is not None:
+            inside = (stored.evidence.frame_index >= item.frame_start) & (
+                stored.evidence.frame_index <= item.frame_end
+            )
+            if inside.any():  # open on the frame most likely wrong
+                k = np.flatnonzero(inside)[int(np.argmax(stored.probability[inside]))]
+                frame = int(stored.evidence.frame_index[k])
+        self._imu_plot(item, stored)
         s = g.frame
         s.min, s.max = lo, max(hi, lo + 1)
         s.value = frame
         self.draw(item, frame)
         return frame
+
+    def _imu_plot(self, item: Item, stored: StoredEvidence | None) -> None:
+        data = None if stored is None else imu_plot_data(stored, t0_ns=item.ts_start_ns)
+        plot = self.gui.imu_plot
+        if data is None:
+            plot.visible = False
+            return
+        plot.data = data
+        plot.title = (
+            f"angular velocity around item {item.id}: label track vs controller IMU "
+            "(t = 0: the item's first frame)"
+        )
+        plot.visible = True
+
+    def _evidence_text(self, item: Item, frame: int) -> str:
+        if self._evidence is None or self._evidence[0] != item.id:
+            return ""
+        stored = self._evidence[1]
+        if stored is None:
+            return "**Evidence:** none stored (scored before schema 5: run `inspector score` again)"
+        return evidence_markdown(stored, frame)
 
     def draw(self, item: Item, frame: int) -> None:
         """Both fisheye images with overlays, the crop, filmstrip, heatmap and the 3D view."""
@@ -106,6 +146,7 @@ class ItemDisplay:
             g.blank_images()
             self.scene.hide()
             return
+        g.evidence.content = self._evidence_text(item, frame)
         label = src.label(frame)
         img0 = src.pair(frame)[0]
         over0, over1, legend = render.frame_overlays(self.store, src, item, frame)

@@ -41,6 +41,8 @@ VERDICT_BUTTONS: tuple[tuple[str, str, Any, str | None], ...] = (
 _ORDER = {
     "status": 10.0,
     "info": 20.0,
+    "evidence": 25.0,
+    "imu_plot": 26.0,
     "reviewer": 30.0,
     "valid": 40.0,
     "invalid": 41.0,
@@ -71,6 +73,8 @@ class ReviewGui:
 
     status: viser.GuiMarkdownHandle
     info: viser.GuiMarkdownHandle
+    evidence: viser.GuiMarkdownHandle
+    imu_plot: viser.GuiUplotHandle
     reviewer: viser.GuiTextHandle
     invalid_range: viser.GuiMultiSliderHandle
     undo: viser.GuiButtonHandle
@@ -98,6 +102,19 @@ class ReviewGui:
         gui.configure_theme(control_width="large", show_share_button=False)
         status = gui.add_markdown("Connecting…", order=o["status"])
         info = gui.add_markdown("", order=o["info"])
+        evidence = gui.add_markdown("", order=o["evidence"])
+        imu_plot = gui.add_uplot(
+            (np.zeros(2), np.zeros(2), np.zeros(2)),
+            (
+                {"label": "t (s)"},
+                {"label": "|ω| label (rad/s)", "stroke": "#2f9e44", "width": 2},
+                {"label": "|ω| IMU (rad/s)", "stroke": "#e8590c", "width": 2},
+            ),
+            title="angular velocity: label track vs controller IMU",
+            aspect=2.0,
+            visible=False,
+            order=o["imu_plot"],
+        )
         name = gui.add_text(
             "Reviewer",
             initial_value=reviewer,
@@ -146,6 +163,8 @@ class ReviewGui:
         return cls(
             status=status,
             info=info,
+            evidence=evidence,
+            imu_plot=imu_plot,
             reviewer=name,
             invalid_range=invalid_range,
             undo=undo,
@@ -171,6 +190,8 @@ class ReviewGui:
             h.image = BLANK
         self.heat.visible = False
         self.legend.content = ""
+        self.evidence.content = ""
+        self.imu_plot.visible = False
 
     def set_filter_options(self, rules: list[str], sequences: list[str]) -> None:
         """The filter dropdowns' choices (shown as plain text by viser, not Markdown)."""
@@ -237,7 +258,7 @@ def item_markdown(item: Item) -> str:
         f"**Item {item.id}** · sequence {escape(item.sequence_id)} · frames "
         f"{item.frame_start}–{item.frame_end} ({item.num_frames})\n\n"
         f"**Reason:** {reasons} (primary: {escape(item.primary_rule)}) · "
-        f"**3D error (distance):** {err} · priority {item.priority:.2f}{need}"
+        f"**3D error (distance):** {err} · label-error probability {item.priority:.2f}{need}"
         + (" · **disputed**" if item.disputed else "")
     )
 

@@ -264,6 +264,7 @@ def test_version_1_database_is_migrated_in_place(tmp_path: Path) -> None:
     db.execute("ALTER TABLE decisions DROP COLUMN frame_start")  # added by version 3
     db.execute("ALTER TABLE decisions DROP COLUMN frame_end")
     db.execute("DROP TABLE reviewer_names")  # added by version 4
+    db.execute("DROP TABLE frame_evidence")  # added by version 5
     db.execute("PRAGMA user_version=1")
     db.execute("COMMIT")
     db.close()
@@ -276,13 +277,15 @@ def test_version_1_database_is_migrated_in_place(tmp_path: Path) -> None:
         s.put_scores(rec.id, mid, [(8, 5.0, (0.0, 0.0, 0.5), ScoreDetail(score=0.5))])
         assert s.score_detail(rec.id, mid, 8).score == 0.5
     db = sqlite3.connect(p)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     cols = {r[1] for r in db.execute("PRAGMA table_info(frame_scores)")}
     assert {"score", "box0_x0", "box1_y1", "q_w", "q_z"} <= cols
     cols = {r[1] for r in db.execute("PRAGMA table_info(decisions)")}
     assert {"frame_start", "frame_end"} <= cols
     cols = {r[1] for r in db.execute("PRAGMA table_info(reviewer_names)")}
     assert cols == {"browser_id", "reviewer", "updated_ns"}
+    cols = {r[1] for r in db.execute("PRAGMA table_info(frame_evidence)")}
+    assert {"probability", "subset", "imu_gyro_rad_s", "temporal_mm", "model_mahalanobis"} <= cols
     db.close()
     ReviewStore(p).close()  # opening a current database again changes nothing
 
