@@ -52,11 +52,14 @@ def write_labelled(
     t0_ns: int = 1_000_000_000,
     sequence_id: str | None = None,
     label_offsets_m: dict[int, float] | None = None,
+    imu: bool = False,
 ) -> str:
     """A labelled recording of ``n`` frames (smooth synthetic images, a bright blob at the tip).
 
     ``label_offsets_m`` plants label faults: the label of frame i is moved along x by that many
-    metres while the image keeps the true tip (as a Vicon glitch would).
+    metres while the image keeps the true tip (as a Vicon glitch would). With ``imu`` the
+    recording has a 200 Hz ``/imu/controller`` that felt the true motion (the Vicon frame is cam0
+    here, z up, gravity along -z).
     """
     label_offsets_m = label_offsets_m or {}
     rig = default_rig()
@@ -64,6 +67,8 @@ def write_labelled(
     yy, xx = np.mgrid[0:h, 0:w]
     base = ((xx / w) * 80 + (yy / h) * 40).astype(np.uint8)
     with SequenceWriter(path, kind="labelled", rig=rig, sequence_id=sequence_id) as wr:
+        if imu:
+            _write_imu(wr, t0_ns, n)
         for i in range(n):
             ts = t0_ns + FRAME_NS * i
             T = tip_pose(i)
@@ -92,6 +97,22 @@ def write_labelled(
                 },
             )
         return wr.sequence_id
+
+
+def _write_imu(wr, t0_ns: int, n: int) -> None:
+    """``/imu/controller`` of the true track: no rotation, acceleration of ``tip_pose``."""
+    h = 1e-3
+    for t_ns in range(t0_ns - 50_000_000, t0_ns + FRAME_NS * n + 50_000_000, 5_000_000):
+        x = (t_ns - t0_ns) / FRAME_NS
+        dx = h * 1e9 / FRAME_NS  # h seconds in frames
+        p = [tip_pose(x + k * dx)[:3, 3] for k in (-1, 0, 1)]
+        acc = (p[0] - 2 * p[1] + p[2]) / (h * h)
+        f = acc - np.array([0.0, 0.0, -9.80665])
+        wr.write_json(
+            "/imu/controller",
+            t_ns,
+            {"gyro_rad_s": [0.0, 0.0, 0.0], "accel_m_s2": [float(v) for v in f]},
+        )
 
 
 class BlobModel:

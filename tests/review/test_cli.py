@@ -158,3 +158,84 @@ def test_the_predictor_leaves_torch_threads_as_it_found_them(ckpt: Path, recordi
         src.close()
     assert seen == [want] and torch.get_num_threads() == before
     assert pred.parts.postprocess.detections_per_img == 5  # the shared post-processor untouched
+
+
+def test_score_without_a_model_or_an_imu_says_what_is_missing(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    db = tmp_path / "review.sqlite"
+    assert main(["score", str(recording), "--no-model", "--db", str(db)]) == 0
+    out = capsys.readouterr().out
+    assert "evidence none; missing evidence: no /imu/controller, no model (--no-model)" in out
+    with ReviewStore(db) as s:
+        rec = s.recordings()[0]
+        stored = s.evidence(rec.id)
+        assert stored is not None and len(stored) == 8
+        assert set(stored.subset) == {"none"} and stored.model_id is None
+        assert np.isnan(stored.evidence.imu_gyro_rad_s).all()  # missing, stored as NULL
+        assert np.isnan(stored.evidence.model_mahalanobis).all()
+        assert ((stored.probability >= 0) & (stored.probability <= 1)).all()
+        assert s.scores(rec.id, -1) == []  # no model ran
+
+
+def test_min_probability_orders_and_limits_the_queue(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = tmp_path / "faulty.mcap"
+    write_labelled(rec, 30, label_offsets_m={12: 0.08, 20: 0.12, 21: 0.12})
+    db = tmp_path / "review.sqlite"
+    assert main(["score", str(rec), "--no-model", "--db", str(db), "--min-probability", "0"]) == 0
+    with ReviewStore(db) as s:
+        items = s.items(status="open")
+        stored = s.evidence(s.recordings()[0].id)
+    assert stored is not None
+    # Probability 0 queues every frame, as one stretch per run of kept frames.
+    assert sum(i.num_frames for i in items) == 30
+    db2 = tmp_path / "review2.sqlite"
+    assert main(["score", str(rec), "--no-model", "--db", str(db2), "--min-probability", "1"]) == 0
+    with ReviewStore(db2) as s:
+        assert s.items(status="open") == []
+    p12 = stored.probability[12]
+    assert p12 > np.median(stored.probability)  # the planted fault is more likely wrong
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "inspector.cli",
+            "score",
+            str(rec),
+            "--no-model",
+            "--db",
+            str(db2),
+            "--min-probability",
+            "1.5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "--min-probability must be between 0 and 1, got 1.5" in r.stderr
+
+
+def test_score_calibrate_refuses_a_capture_without_truth(recording: Path, tmp_path: Path) -> None:
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "inspector.cli",
+            "score-calibrate",
+            str(recording),
+            "--no-model",
+            "--db",
+            str(tmp_path / "w.sqlite"),
+            "-o",
+            str(tmp_path / "cal.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert "topic /truth/frame: no simulator truth" in r.stderr
+    assert not (tmp_path / "cal.json").exists()

@@ -15,7 +15,10 @@ from inspector.review.scoring import (
     label_arrays,
     score_recording,
 )
+from inspector.review.sources import RecordingSource
 from inspector.review.store import ReviewStore, ScoreDetail
+
+from .recordings import BlobModel, write_labelled
 
 FRAME_NS = 33_333_333
 
@@ -236,3 +239,31 @@ def test_preprocessing_runs_on_the_decode_thread(tmp_path: Path) -> None:
         assert s.predicted == 40 and model.calls == 5
         assert model.prep_threads == {"score-decode"}
         assert [(i.frame_start, i.frame_end) for i in store.items(status="open")] == [(5, 5)]
+
+
+def test_rescoring_keeps_decisions_and_the_evidence_is_replaced(tmp_path: Path) -> None:
+    from inspector.review.calibration import Calibration
+
+    rec = tmp_path / "seq.mcap"
+    write_labelled(rec, 30, label_offsets_m={12: 0.08, 20: 0.12, 21: 0.12})
+    cal = Calibration.load()
+    src = RecordingSource(rec)
+    try:
+        with ReviewStore(tmp_path / "review.sqlite", create=True) as store:
+            score_recording(store, src, None, calibration=cal, min_probability=0.0)
+            (first,) = [i for i in store.items(status="open") if i.frame_start <= 12 <= i.frame_end]
+            store.decide(first.id, "alice", "invalid", note="label off the hand")
+            before = store.evidence(first.recording_id)
+            # Scored again, now with a model: the decision stands, its frames are not re-queued.
+            score_recording(store, src, BlobModel(src.rig), calibration=cal, min_probability=0.0)
+            after = store.evidence(first.recording_id)
+            assert store.item(first.id).status == "decided"
+            (d,) = store.decisions(item_id=first.id)
+            assert (d.reviewer, d.verdict, d.note) == ("alice", "invalid", "label off the hand")
+            for i in store.items(status="open"):
+                assert i.frame_end < first.frame_start or i.frame_start > first.frame_end
+            assert before is not None and after is not None
+            assert set(before.subset) == {"none"} and set(after.subset) == {"model"}
+            assert np.isfinite(after.evidence.model_mahalanobis).sum() > 20
+    finally:
+        src.close()
