@@ -85,7 +85,7 @@ class EvidenceSet:
     @property
     def has_model(self) -> bool:
         """Some frame has a model prediction."""
-        return bool(np.isfinite(self.model_mahalanobis).any())
+        return bool(np.isfinite(self.tip_error_mm).any())
 
     def column(self, name: str) -> FloatArray:
         """One evidence column by its stored name (one of :data:`EVIDENCE_COLUMNS`)."""
@@ -146,7 +146,8 @@ def compute_evidence(
         imu: ``/imu/controller`` (tip frame, camera clock), or None: IMU evidence missing.
         tip_pred_m: (N, 3) float64 a model's tips in cam0 (NaN rows: no detection), or None:
             model evidence missing.
-        rig: the recording's rig (the model's per-frame uncertainty); needed with ``tip_pred_m``.
+        rig: the recording's rig, for the model's per-frame uncertainty; without one the model
+            counts through its 3D error alone (the Mahalanobis columns stay NaN).
     """
     n = len(frame_index)
     nan = np.full(n, np.nan)
@@ -159,9 +160,8 @@ def compute_evidence(
     )
     tip_err = maha = along = across = nan.copy()
     if tip_pred_m is not None:
-        if rig is None:
-            raise ValueError("model evidence needs the recording's rig")
         tip_err = tip_error_mm(tip_cam0_m, tip_pred_m)
+    if tip_pred_m is not None and rig is not None:
         sigma_px = MODEL_TIP_SIGMA_PX_640 * rig.cam0.width / 640.0
         s_along, s_across = stereo_sigmas_m(
             tip_pred_m,

@@ -108,7 +108,7 @@ def test_stored_prediction_is_drawn_on_both_images(tmp_path: Path) -> None:
     src = RecordingSource(rec)
     try:
         with ReviewStore(tmp_path / "review.sqlite", create=True) as store:
-            score_recording(store, src, BlobModel(src.rig), batch_size=4)
+            score_recording(store, src, BlobModel(src.rig), batch_size=4, min_probability=0.0)
             (item,) = [i for i in store.items(status="open") if i.frame_start <= 4 <= i.frame_end]
             detail = store.score_detail(item.recording_id, item.model_id, 4)
             # the box the detector found in each camera is stored, in the recording's pixels

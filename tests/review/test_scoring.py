@@ -9,6 +9,7 @@ import pytest
 
 from inspector.errors import RecordingError
 from inspector.recording.records import FrameLabel
+from inspector.review.calibration import FEATURES, SUBSETS, Calibration, SubsetModel
 from inspector.review.scoring import (
     PredictionBatch,
     TipPredictor,
@@ -70,6 +71,21 @@ class ArraySource:
         raise AssertionError("no 2D labels in this source")
 
 
+def rule3_calibration() -> Calibration:
+    """The paper's rule 3 as a calibration: probability 0.5 at a 30 mm 3D error, near 1 above
+    it; the queue mechanics below are tested with it (the fitted one weighs more evidence)."""
+    w = 30.0
+    models = {}
+    for name, sources in SUBSETS.items():
+        feats = [f.name for f in FEATURES if f.source in sources]
+        weights = [w if f == "tip_error" else 0.0 for f in feats]
+        models[name] = SubsetModel(tuple(feats), tuple(weights), -w * np.log(2.0), 0.5)
+    return Calibration(30.0, models)
+
+
+RULE3 = rule3_calibration()
+
+
 class OffsetModel:
     """Predicts the label plus a planted offset on chosen frames."""
 
@@ -102,7 +118,9 @@ def test_score_queues_stretches_and_resumes(tmp_path: Path) -> None:
     model = OffsetModel(src.labels(), bad)
     with ReviewStore(tmp_path / "r.sqlite", create=True) as store:
         ticks: list[int] = []
-        summary = score_recording(store, src, model, batch_size=8, progress=ticks.append)
+        summary = score_recording(
+            store, src, model, batch_size=8, progress=ticks.append, calibration=RULE3
+        )
         assert summary.kept == 99 and summary.predicted == 99 and sum(ticks) == 99
         items = sorted(store.items(status="open"), key=lambda i: i.frame_start)
         assert [(i.frame_start, i.frame_end) for i in items] == [(10, 12), (70, 70)]
@@ -110,7 +128,7 @@ def test_score_queues_stretches_and_resumes(tmp_path: Path) -> None:
         assert items[1].priority > items[0].priority  # 100 mm outranks 60 mm
         # a second run predicts nothing again
         src.decoded.clear()
-        again = score_recording(store, src, model, batch_size=8)
+        again = score_recording(store, src, model, batch_size=8, calibration=RULE3)
         assert again.predicted == 0 and again.resumed == 99 and src.decoded == []
         assert again.added == 0 and again.updated == 2
 
@@ -127,11 +145,13 @@ def test_interrupted_scoring_resumes(tmp_path: Path) -> None:
 
     with ReviewStore(tmp_path / "r.sqlite", create=True) as store:
         with pytest.raises(KeyboardInterrupt):
-            score_recording(store, src, Dies(src.labels(), {40: 0.1}), batch_size=8)
+            score_recording(
+                store, src, Dies(src.labels(), {40: 0.1}), batch_size=8, calibration=RULE3
+            )
         rec = store.recording(src.sequence_id)
         mid = store.model_id(model.name, model.checkpoint_sha256)
         assert store.scored_frames(rec.id, mid) == set(range(24))  # 3 committed batches
-        out = score_recording(store, src, model, batch_size=8)
+        out = score_recording(store, src, model, batch_size=8, calibration=RULE3)
         assert out.resumed == 24 and out.predicted == 40
         assert [(i.frame_start, i.frame_end) for i in store.items()] == [(40, 40)]
 
@@ -139,13 +159,15 @@ def test_interrupted_scoring_resumes(tmp_path: Path) -> None:
 def test_rescore_with_new_model_keeps_decisions(tmp_path: Path) -> None:
     src = ArraySource(tmp_path / "a.mcap", 60)
     with ReviewStore(tmp_path / "r.sqlite", create=True) as store:
-        score_recording(store, src, OffsetModel(src.labels(), {5: 0.1, 6: 0.1, 40: 0.1}))
+        score_recording(
+            store, src, OffsetModel(src.labels(), {5: 0.1, 6: 0.1, 40: 0.1}), calibration=RULE3
+        )
         first = store.claim_next("alice", "t")
         assert (first.frame_start, first.frame_end) in {(5, 6), (40, 40)}
         store.decide(first.id, "alice", "invalid", token="t")
         # the new model still disagrees on 5-6 and 40 (and on 20), a decided stretch is not re-asked
         new = OffsetModel(src.labels(), {5: 0.1, 6: 0.1, 20: 0.2, 40: 0.1}, sha="b" * 64)
-        out = score_recording(store, src, new)
+        out = score_recording(store, src, new, calibration=RULE3)
         assert out.added == 1
         ranges = {(i.frame_start, i.frame_end): i.status for i in store.items()}
         assert ranges[(first.frame_start, first.frame_end)] == "decided"
@@ -235,7 +257,7 @@ def test_preprocessing_runs_on_the_decode_thread(tmp_path: Path) -> None:
     src = ArraySource(tmp_path / "a.mcap", 40)
     model = SplitModel(src.labels(), {5: 0.08})
     with ReviewStore(tmp_path / "r.sqlite", create=True) as store:
-        s = score_recording(store, src, model, batch_size=8)
+        s = score_recording(store, src, model, batch_size=8, calibration=RULE3)
         assert s.predicted == 40 and model.calls == 5
         assert model.prep_threads == {"score-decode"}
         assert [(i.frame_start, i.frame_end) for i in store.items(status="open")] == [(5, 5)]
