@@ -30,6 +30,7 @@ Usage: ``.venv/bin/python bench/review_recall.py HELDOUT_LABELLED... [--ckpt CKP
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 from collections import Counter
@@ -78,6 +79,8 @@ class Tally:
         self.faulty = self.caught = self.small_queued = self.small = 0
         self.by_state: Counter = Counter()
         self.caught_by_state: Counter = Counter()
+        self.small_by_state: Counter = Counter()
+        self.small_queued_by_state: Counter = Counter()
 
     def add(self, spans, err: dict[int, float], state: dict[int, str], fault_mm: float) -> None:
         faulty = {i for i, e in err.items() if e > fault_mm}
@@ -94,6 +97,9 @@ class Tally:
         for f in faulty:
             self.by_state[state[f]] += 1
             self.caught_by_state[state[f]] += f in queued
+        for f in small:
+            self.small_by_state[state[f]] += 1
+            self.small_queued_by_state[state[f]] += f in queued
 
     def line(self, name: str) -> str:
         rec = self.caught / max(self.faulty, 1)
@@ -115,6 +121,13 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--png", type=Path, default=None, help="draw the precision-recall curves")
     ap.add_argument("--db-dir", type=Path, default=None, help="keep the databases here")
+    ap.add_argument(
+        "--planted-dir",
+        type=Path,
+        default=None,
+        help="folder of bench/plant_faults.py's NAME.planted.json: frames inside a planted "
+        "event count under its kind",
+    )
     args = ap.parse_args()
     from inspector.review.predictor import CheckpointPredictor
 
@@ -136,7 +149,14 @@ def main() -> None:
         d.mkdir(parents=True, exist_ok=True)
         for path in args.recordings:
             truth = truths[path]
-            err, state = truth.err_mm, truth.state
+            err, state = truth.err_mm, dict(truth.state)
+            if args.planted_dir is not None:
+                side = args.planted_dir / f"{path.stem}.planted.json"
+                events = json.loads(side.read_text())["events"] if side.is_file() else []
+                for f, tv in truth.t_vicon_ns.items():
+                    for e in events:
+                        if e["start_vicon_ns"] <= tv < e["end_vicon_ns"] and state[f] == "ok":
+                            state[f] = "planted " + e["kind"]
             combos[(truth.session.get("controller"), truth.session.get("lighting"))] += 1
             for key, pred in (("model", predictor), ("no_model", None)):
                 db = d / f"{path.stem}.{key}.sqlite"
@@ -212,6 +232,10 @@ def main() -> None:
         print(
             f"{key}: faulty frames by simulator state (caught/all): "
             + ", ".join(f"{k} {t.caught_by_state[k]}/{v}" for k, v in sorted(t.by_state.items()))
+            + "; small errors (10-30 mm) queued/all: "
+            + ", ".join(
+                f"{k} {t.small_queued_by_state[k]}/{v}" for k, v in sorted(t.small_by_state.items())
+            )
         )
     if args.png is not None:
         import matplotlib

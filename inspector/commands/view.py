@@ -79,6 +79,14 @@ def _configure_view(parser: argparse.ArgumentParser) -> None:
         "against its null over time, IG heatmaps over the images, the images with the markers "
         "painted out",
     )
+    parser.add_argument(
+        "--db",
+        type=Path,
+        default=None,
+        metavar="REVIEW.sqlite",
+        help="review database of inspector score: its label-error probability of each frame "
+        "as a time series beside the errors",
+    )
     parser.add_argument("--frames", metavar="A:B", help="frame range (Python slice, e.g. 100:400)")
     parser.add_argument("--every", type=int, default=1, metavar="N", help="log every N-th frame")
     parser.add_argument(
@@ -179,6 +187,40 @@ def _log_audit(rec, audit, source, start: int, stop: int) -> None:  # noqa: ANN0
             )
 
 
+def _log_label_error(rec, db: Path, source, start: int, stop: int) -> None:  # noqa: ANN001
+    """The review database's probability of this sequence's frames in [start, stop)."""
+    import numpy as np
+
+    from inspector.review.store import ReviewStore
+    from inspector.views.label_error_rerun import log_label_error
+
+    sid = source.sequence.sequence_id
+    with ReviewStore(db, read_only=True) as store:
+        known = {r.sequence_id: r for r in store.recordings()}
+        if sid not in known:
+            raise InputError(
+                f"sequence {sid!r} was not scored in this review database", path=db, field="--db"
+            )
+        stored = store.evidence(known[sid].id)
+    if stored is None:
+        raise InputError(
+            "no label-error probabilities (scored before schema 5): run inspector score again",
+            path=db,
+        )
+    ts = source.timestamps_ns
+    fi = stored.evidence.frame_index
+    sel = (fi >= start) & (fi < stop)
+    log_label_error(
+        rec,
+        fi[sel],
+        stored.evidence.timestamps_ns[sel],
+        stored.probability[sel],
+        t0_ns=int(ts[start]),
+        threshold=None,
+    )
+    log.info("%s: label-error probability of %d frames", db, int(np.sum(sel)))
+
+
 def _wait_for_ctrl_c(message: str) -> None:
     print(message, flush=True)
     stop = threading.Event()
@@ -242,6 +284,8 @@ def run_view(args: argparse.Namespace) -> int:
             )
             for audit in audits:
                 _log_audit(rec, audit, source, start, stop)
+            if getattr(args, "db", None) is not None:
+                _log_label_error(rec, args.db, source, start, stop)
             if output is not None:
                 output.commit()
             else:

@@ -26,12 +26,14 @@ class LabelTruth:
     Attributes:
         err_mm: kept frame index -> |label tip - true tip| in cam0, mm.
         state: frame index -> the simulator's ``vicon_state`` (ok, lost, reinit, gross).
+        t_vicon_ns: frame index -> the frame's time on the Vicon clock (``t_vicon_ns``).
         user: the simulated user (metadata ``session.user``), or None.
         session: the capture's ``session`` metadata (pattern, controller, lighting...).
     """
 
     err_mm: dict[int, float]
     state: dict[int, str]
+    t_vicon_ns: dict[int, int]
     user: int | None
     session: dict
 
@@ -55,15 +57,18 @@ def label_truth(path: str | Path) -> LabelTruth:
         session = dict(r.metadata.get("session", {}))
     err: dict[int, float] = {}
     state: dict[int, str] = {}
+    t_vicon: dict[int, int] = {}
     for lab in labels:
         i = lab.frame_index
         t = truth.get(i)
         if t is None:
             raise RecordingError("no truth for this frame", path=path, topic=TRUTH_TOPIC, frame=i)
         state[i] = str(t.get("vicon_state", "ok"))
+        if isinstance(t.get("t_vicon_ns"), int):
+            t_vicon[i] = int(t["t_vicon_ns"])
         if not lab.kept:
             continue
         b = np.reshape(np.asarray(t["T_cam0_tip"], np.float64), (4, 4))[:3, 3]
         err[i] = float(np.linalg.norm(lab.tip_cam0 - b) * 1000.0)
     user = session.get("user")
-    return LabelTruth(err, state, int(user) if isinstance(user, int) else None, session)
+    return LabelTruth(err, state, t_vicon, int(user) if isinstance(user, int) else None, session)

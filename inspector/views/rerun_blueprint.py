@@ -87,6 +87,7 @@ def default_blueprint(
         rrb.TimeSeriesView(origin="metrics/score", name="score"),
         rrb.TimeSeriesView(origin="metrics/stereo", name="stereo consistency"),
         rrb.TimeSeriesView(origin="metrics/track_sigma_mm", name="track uncertainty (mm)"),
+        rrb.TimeSeriesView(origin="metrics/label_error", name="label-error probability"),
         *(
             [
                 rrb.TimeSeriesView(origin="audit/effect/tip_uv_px", name="markers: tip uv (px)"),
