@@ -187,12 +187,9 @@ def _log_audit(rec, audit, source, start: int, stop: int) -> None:  # noqa: ANN0
             )
 
 
-def _log_label_error(rec, db: Path, source, start: int, stop: int) -> None:  # noqa: ANN001
-    """The review database's probability of this sequence's frames in [start, stop)."""
-    import numpy as np
-
+def _stored_evidence(db: Path, source):  # noqa: ANN001, ANN202
+    """This sequence's stored evidence in the review database (InputError if it has none)."""
     from inspector.review.store import ReviewStore
-    from inspector.views.label_error_rerun import log_label_error
 
     sid = source.sequence.sequence_id
     with ReviewStore(db, read_only=True) as store:
@@ -207,6 +204,16 @@ def _log_label_error(rec, db: Path, source, start: int, stop: int) -> None:  # n
             "no label-error probabilities (scored before schema 5): run inspector score again",
             path=db,
         )
+    return stored
+
+
+def _log_label_error(rec, db: Path, source, start: int, stop: int) -> None:  # noqa: ANN001
+    """The review database's probability of this sequence's frames in [start, stop)."""
+    import numpy as np
+
+    from inspector.views.label_error_rerun import log_label_error
+
+    stored = _stored_evidence(db, source)
     ts = source.timestamps_ns
     fi = stored.evidence.frame_index
     sel = (fi >= start) & (fi < stop)
@@ -321,6 +328,14 @@ def _configure_serve(parser: argparse.ArgumentParser) -> None:
         help="marker audit of this sequence (inspector audit): the verdict, the markers' effect "
         "against its null, IG heatmap over the images, markers painted out, frames to look at",
     )
+    parser.add_argument(
+        "--db",
+        type=Path,
+        default=None,
+        metavar="REVIEW.sqlite",
+        help="review database of inspector score: the label-error probability of each frame "
+        "as a chart",
+    )
     parser.add_argument("--port", type=int, default=8080, help="HTTP port (default 8080)")
     parser.add_argument(
         "--host", default="127.0.0.1", help="interface to bind (default loopback only)"
@@ -344,8 +359,13 @@ def run_serve(args: argparse.Namespace) -> int:
             layer = AuditLayerData(
                 audit.records, lambda ts: audit.maps(ts).maps, audit.meta, audit.result
             )
+        stored = None if args.db is None else _stored_evidence(args.db, source)
         app = ViserApp(source, host=args.host, port=args.port, audit=layer)
         stack.callback(app.stop)
+        if stored is not None:
+            from inspector.views.label_error_viser import LabelErrorPanel
+
+            LabelErrorPanel(app.server, stored.evidence.frame_index, stored.probability)
         _wait_for_ctrl_c(f"viser: {app.url} — press Ctrl-C to stop")
     return 0
 

@@ -71,3 +71,25 @@ def test_view_with_a_missing_database_is_one_line(tmp_path: Path, capsys, missin
         == 2
     )
     assert capsys.readouterr().err.count("\n") == 1
+
+
+@pytest.mark.browser
+def test_serve_panel_draws_the_probability(tmp_path: Path, browser) -> None:
+    import viser
+
+    from inspector.views.label_error_viser import LabelErrorPanel
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        frames = np.arange(30)
+        p = np.clip(np.exp(-0.5 * ((frames - 12) / 2.0) ** 2), 0, 1)
+        panel = LabelErrorPanel(server, frames, p)
+        assert np.allclose(panel.plot.data[1], p) and np.allclose(panel.plot.data[0], frames)
+        page = browser.new_page(viewport={"width": 1200, "height": 900})
+        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        page.get_by_text("Label errors").first.wait_for(timeout=15000)
+        page.get_by_text("5 at 0.5 or more", exact=False).first.wait_for(timeout=15000)
+        page.locator(".uplot").first.wait_for(timeout=15000)
+        page.close()
+    finally:
+        server.stop()
