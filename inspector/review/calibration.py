@@ -91,6 +91,10 @@ FEATURES: tuple[Feature, ...] = (
     Feature("imu_gyro", "imu_gyro_rad_s", 0.05, "imu"),
     Feature("imu_accel", "imu_accel_m_s2", 0.5, "imu"),
     Feature("imu_motion", "imu_motion_rad_s", 1.0, "imu"),
+    Feature("imu_orient", "imu_orient_deg", 1.0, "imu"),
+    Feature("imu_position", "imu_position_mm", 5.0, "imu"),
+    Feature("head_orient", "head_orient_deg", 1.0, "imu"),
+    Feature("head_position", "head_position_mm", 5.0, "imu"),
     Feature("temporal", "temporal_mm", 5.0, "label"),
     Feature("label_jump", "label_jump", 1.0, "label"),
     Feature("stereo", "stereo", 1.0, "label"),
@@ -368,9 +372,13 @@ def fit_calibration(
         w, b = _fit_logistic(X, y, ridge=ridge)
         # A residual never makes a label more likely right: clamp negative evidence weights
         # to 0 and refit the rest (covariates may take any sign).
-        neg = [k for k, f in enumerate(feats) if f.name not in COVARIATES and w[k] < 0]
-        if neg:
-            keep = [k for k in range(len(feats)) if k not in neg]
+        dropped: set[int] = set()
+        while True:
+            neg = {k for k, f in enumerate(feats) if f.name not in COVARIATES and w[k] < 0}
+            if not neg:
+                break
+            dropped |= neg
+            keep = [k for k in range(len(feats)) if k not in dropped]
             w2, b = _fit_logistic(X[:, keep], y, ridge=ridge)
             w = np.zeros(len(feats))
             w[keep] = w2

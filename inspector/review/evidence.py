@@ -40,6 +40,8 @@ __all__ = [
     "GRAVITY_VICON_M_S2",
     "ImuConsistency",
     "imu_consistency",
+    "imu_orientation_deg",
+    "imu_position_mm",
     "model_disagreement",
     "stereo_sigmas_m",
     "TrackFit",
@@ -69,6 +71,11 @@ class ImuConsistency:
             removed), what the review page plots against ``omega_label_rad_s``.
         motion_rad_s: (N,) float64, the gyro's |rate| (a covariate: residuals are noisier on
             fast motion, and the calibration knows it).
+        orient_deg: (N,) float64, the frame's orientation error against its neighbours'
+            orientations carried to it by the integrated gyro (:func:`imu_orientation_deg`),
+            degrees: the size of a wrong orientation, not its rate of change.
+        position_mm: (N,) float64, the frame's position error against its neighbours' positions
+            carried to it by the integrated accelerometer (:func:`imu_position_mm`), mm.
     """
 
     gyro_rad_s: FloatArray
@@ -76,11 +83,13 @@ class ImuConsistency:
     omega_label_rad_s: FloatArray
     omega_imu_rad_s: FloatArray
     motion_rad_s: FloatArray
+    orient_deg: FloatArray
+    position_mm: FloatArray
 
     @classmethod
     def missing(cls, n: int) -> ImuConsistency:
         nan = np.full(n, np.nan)
-        return cls(nan, nan.copy(), nan.copy(), nan.copy(), nan.copy())
+        return cls(*(nan.copy() for _ in range(7)))
 
 
 def _rotvec_batch(R: FloatArray) -> FloatArray:
@@ -167,6 +176,7 @@ def imu_consistency(
     motion = around(np.linalg.norm(w_imu, axis=1))
     # Specific force at each inner frame.
     accel = np.full(n, np.nan)
+    accel_bias = np.zeros(3)
     if n >= 3:
         ok3 = pair_ok[:-1] & pair_ok[1:]
         d0, d1 = dt[:-1], dt[1:]
@@ -182,9 +192,57 @@ def imu_consistency(
         r = np.where(ok3[:, None], f_imu - f_label, np.nan)
         good3 = np.isfinite(r).all(1)
         if good3.sum() >= 3:
-            r = r - np.median(r[good3], axis=0)
+            accel_bias = np.median(r[good3], axis=0)
+            r = r - accel_bias
         accel[1:-1] = np.linalg.norm(r, axis=1)
-    return ImuConsistency(gyro, accel, omega_label, omega_imu, motion)
+    bias = np.median((w_imu - w_label)[good], axis=0) if good.sum() >= 3 else np.zeros(3)
+    orient = imu_orientation_deg(t, T, imu, gyro_bias_rad_s=bias)
+    position = imu_position_mm(t, T, imu, gyro_bias_rad_s=bias, accel_bias_m_s2=accel_bias)
+    return ImuConsistency(gyro, accel, omega_label, omega_imu, motion, orient, position)
+
+
+def imu_orientation_deg(
+    timestamps_ns: ArrayLike,
+    T_vicon_tip: ArrayLike,
+    imu: ImuSeries,
+    *,
+    gyro_bias_rad_s: ArrayLike = (0.0, 0.0, 0.0),
+    half_window_s: float = 0.5,
+) -> FloatArray:
+    """(N,) each frame's orientation error against its neighbours, through the gyro, degrees.
+
+    The gyro (bias removed) is integrated over the whole sequence into ``R_imu(t)``; a track
+    that agrees with it has a constant ``A_k = R_k R_imu(t_k)^T`` (the gyro's starting
+    orientation in the Vicon frame). For frame k the value is the median, over the frames
+    within ``half_window_s`` on both sides, of the angle between ``A_k`` and ``A_j``: a label
+    rotated by a glitch (or by a re-initialisation error decaying over many frames) stands out
+    by its own error, whatever its rate of change, as long as most of its neighbours are right.
+    Gyro bias drift over the window (mrad) is far below a glitch's degrees.
+    """
+    t = np.asarray(timestamps_ns, np.int64)
+    T = np.asarray(T_vicon_tip, np.float64).reshape(-1, 4, 4)
+    n = len(t)
+    out = np.full(n, np.nan)
+    if n < 3 or len(imu.t_ns) < 2:
+        return out
+    R_imu, _ = _gyro_orientation(imu, gyro_bias_rad_s)
+    R_f, covered = _at_frames(imu, R_imu, t, gyro_bias_rad_s)
+    fin = np.isfinite(T).all(axis=(1, 2)) & covered
+    A = np.einsum("nij,nkj->nik", T[:, :3, :3], R_f)  # R_k R_imu_k^T
+    ts = (t - t[0]).astype(np.float64) * 1e-9
+    lo = np.searchsorted(ts, ts - half_window_s, "left")
+    hi = np.searchsorted(ts, ts + half_window_s, "right")
+    for k in range(n):
+        if not fin[k]:
+            continue
+        idx = np.arange(lo[k], hi[k])
+        idx = idx[(idx != k) & fin[idx]]
+        if len(idx) < 4:
+            continue
+        tr = np.einsum("ij,nij->n", A[k], A[idx])  # trace(A_k^T A_j)
+        ang = np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
+        out[k] = float(np.median(ang))
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -345,3 +403,100 @@ def model_disagreement(
     sc = np.asarray(sigma_across_m, np.float64).reshape(-1)
     maha = np.sqrt((along / sa) ** 2 + (across / sc) ** 2)
     return maha, along * 1000.0, across * 1000.0
+
+
+def _gyro_orientation(imu: ImuSeries, gyro_bias_rad_s: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(M, 3, 3) the integrated gyro's orientation at each sample (the first is identity), and
+    the bias-free rates (M, 3)."""
+    from inspector.geometry.transforms import R_from_rotvec
+
+    w = imu.gyro_rad_s - np.asarray(gyro_bias_rad_s, np.float64)[None]
+    dt = np.diff(imu.t_ns).astype(np.float64) * 1e-9
+    steps = R_from_rotvec(w[:-1] * dt[:, None]).reshape(-1, 3, 3)
+    R_imu = np.empty((len(imu.t_ns), 3, 3))
+    R_imu[0] = np.eye(3)
+    for i in range(len(steps)):
+        R_imu[i + 1] = R_imu[i] @ steps[i]
+    return R_imu, w
+
+
+def _at_frames(
+    imu: ImuSeries, R_imu: FloatArray, t: NDArray[np.int64], gyro_bias_rad_s: ArrayLike
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """R_imu at the frame times (the sample before, advanced by its rate), and which frames the
+    IMU covers."""
+    from inspector.geometry.transforms import R_from_rotvec
+
+    ti = imu.t_ns
+    w = imu.gyro_rad_s - np.asarray(gyro_bias_rad_s, np.float64)[None]
+    k_idx = np.clip(np.searchsorted(ti, t, "right") - 1, 0, len(ti) - 1)
+    rem = (t - ti[k_idx]).astype(np.float64) * 1e-9
+    covered = (t >= ti[0]) & (t <= ti[-1]) & (rem <= 0.05)
+    R_f = R_imu[k_idx] @ R_from_rotvec(w[k_idx] * rem[:, None]).reshape(-1, 3, 3)
+    return R_f, covered
+
+
+def imu_position_mm(
+    timestamps_ns: ArrayLike,
+    T_vicon_tip: ArrayLike,
+    imu: ImuSeries,
+    *,
+    gyro_bias_rad_s: ArrayLike = (0.0, 0.0, 0.0),
+    accel_bias_m_s2: ArrayLike = (0.0, 0.0, 0.0),
+    half_window_s: float = 1.0,
+    keep: float = 0.6,
+) -> FloatArray:
+    """(N,) each labelled tip's distance from where the accelerometer says it should be, mm.
+
+    The accelerometer (bias removed) is turned into the Vicon frame with the gyro's orientation
+    aligned to the track by the medoid of ``A_k = R_k R_imu(t_k)^T`` (the alignment most frames
+    agree on), gravity added back, and integrated twice into ``D(t)``. A track the IMU agrees
+    with has ``p_k - D(t_k)`` linear in time (initial position and velocity); for frame k that
+    line is fitted by least trimmed squares to the frames within ``half_window_s`` on both sides
+    (k left out, the best ``keep`` share), and the value is frame k's distance from it. A label
+    offset by a glitch, or by a re-initialisation error decaying over many frames, stands out by
+    the size of its offset, on fast motion too (no polynomial has to follow the hand).
+    """
+    t = np.asarray(timestamps_ns, np.int64)
+    T = np.asarray(T_vicon_tip, np.float64).reshape(-1, 4, 4)
+    n = len(t)
+    out = np.full(n, np.nan)
+    ti = imu.t_ns
+    if n < 8 or len(ti) < 2:
+        return out
+    R_imu, _ = _gyro_orientation(imu, gyro_bias_rad_s)
+    R_f, covered = _at_frames(imu, R_imu, t, gyro_bias_rad_s)
+    fin = np.isfinite(T).all(axis=(1, 2)) & covered
+    if fin.sum() < 8:
+        return out
+    A = np.einsum("nij,nkj->nik", T[:, :3, :3], R_f)[fin]
+    tr = np.einsum("aij,bij->ab", A, A)
+    ang = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+    A0 = A[int(np.argmin(np.median(ang, axis=1)))]
+    f = imu.accel_m_s2 - np.asarray(accel_bias_m_s2, np.float64)[None]
+    a = np.einsum("ij,njk,nk->ni", A0, R_imu, f) + GRAVITY_VICON_M_S2
+    dt = np.diff(ti).astype(np.float64) * 1e-9
+    v = np.vstack([np.zeros((1, 3)), np.cumsum(0.5 * (a[1:] + a[:-1]) * dt[:, None], axis=0)])
+    D = np.vstack([np.zeros((1, 3)), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt[:, None], axis=0)])
+    ts_i = (ti - ti[0]).astype(np.float64) * 1e-9
+    ts = (t - ti[0]).astype(np.float64) * 1e-9
+    Df = np.stack([np.interp(ts, ts_i, D[:, c]) for c in range(3)], axis=1)
+    P = T[:, :3, 3] - Df
+    lo = np.searchsorted(ts, ts - half_window_s, "left")
+    hi = np.searchsorted(ts, ts + half_window_s, "right")
+    for k in range(n):
+        if not fin[k]:
+            continue
+        idx = np.arange(lo[k], hi[k])
+        idx = idx[(idx != k) & fin[idx]]
+        m = len(idx)
+        if m < 8 or (idx < k).sum() < 2 or (idx > k).sum() < 2:
+            continue
+        x = ts[idx] - ts[k]
+        Am = np.stack([np.ones_like(x), x, x * x], axis=1)
+        third = m // 3
+        pos = np.arange(m)
+        starts = [idx < k, idx > k, np.ones(m, bool), (pos < third) | (pos >= m - third)]
+        coef = _lts_fit(Am, P[idx], max(int(np.ceil(keep * m)), 4), starts)
+        out[k] = float(np.linalg.norm(P[k] - coef[0])) * 1000.0
+    return out

@@ -46,6 +46,11 @@ class EvidenceSet:
         imu_gyro_rad_s: gyro residual (:class:`~.evidence.ImuConsistency`), rad/s.
         imu_accel_m_s2: specific-force residual, m/s².
         imu_motion_rad_s: the gyro's |rate| around the frame, rad/s (a covariate).
+        imu_orient_deg: orientation error against the neighbours through the gyro, degrees.
+        imu_position_mm: position error against the neighbours through the accelerometer, mm.
+        head_orient_deg, head_position_mm: the same two checks of the headset's cam0 track
+            (``T_vicon_cam0``) against ``/imu/headset``: a headset Vicon glitch moves the label
+            in cam0 while the controller's track stays right.
         omega_label_rad_s: |angular velocity| the label track implies, rad/s.
         omega_imu_rad_s: |angular velocity| the gyro measured (bias removed), rad/s.
         temporal_mm: residual against the robust fit of the track (Vicon frame), mm.
@@ -62,6 +67,10 @@ class EvidenceSet:
     imu_gyro_rad_s: FloatArray
     imu_accel_m_s2: FloatArray
     imu_motion_rad_s: FloatArray
+    imu_orient_deg: FloatArray
+    imu_position_mm: FloatArray
+    head_orient_deg: FloatArray
+    head_position_mm: FloatArray
     omega_label_rad_s: FloatArray
     omega_imu_rad_s: FloatArray
     temporal_mm: FloatArray
@@ -112,6 +121,10 @@ class EvidenceSet:
             imu_gyro_rad_s=nan,
             imu_accel_m_s2=nan.copy(),
             imu_motion_rad_s=nan.copy(),
+            imu_orient_deg=nan.copy(),
+            imu_position_mm=nan.copy(),
+            head_orient_deg=nan.copy(),
+            head_position_mm=nan.copy(),
             omega_label_rad_s=nan.copy(),
             omega_imu_rad_s=nan.copy(),
         )
@@ -131,6 +144,8 @@ def compute_evidence(
     T_vicon_tip: FloatArray,
     tip_triangulated_m: FloatArray | None = None,
     imu: ImuSeries | None = None,
+    T_vicon_cam0: FloatArray | None = None,
+    imu_headset: ImuSeries | None = None,
     tip_pred_m: FloatArray | None = None,
     rig: StereoRig | None = None,
     stereo_threshold_mm: float = 10.0,
@@ -144,6 +159,8 @@ def compute_evidence(
         T_vicon_tip: (N, 4, 4) float64 labelled tip poses in the Vicon frame (NaN: unknown).
         tip_triangulated_m: (N, 3) float64 the 2D labels triangulated in cam0, or None.
         imu: ``/imu/controller`` (tip frame, camera clock), or None: IMU evidence missing.
+        T_vicon_cam0: (N, 4, 4) float64 the headset's cam0 poses of the labels, and
+        imu_headset: ``/imu/headset`` (cam0 frame): the headset's checks (None: missing).
         tip_pred_m: (N, 3) float64 a model's tips in cam0 (NaN rows: no detection), or None:
             model evidence missing.
         rig: the recording's rig, for the model's per-frame uncertainty; without one the model
@@ -153,6 +170,11 @@ def compute_evidence(
     nan = np.full(n, np.nan)
     fit = robust_track_fit(timestamps_ns, T_vicon_tip)
     imu_ev = imu_consistency(timestamps_ns, T_vicon_tip, imu, accel_vicon_m_s2=fit.accel_vicon_m_s2)
+    head = imu_consistency(
+        timestamps_ns,
+        T_vicon_cam0 if T_vicon_cam0 is not None else np.full((n, 4, 4), np.nan),
+        imu_headset if T_vicon_cam0 is not None else None,
+    )
     stereo = (
         stereo_severity(tip_cam0_m, tip_triangulated_m, threshold_mm=stereo_threshold_mm)
         if tip_triangulated_m is not None
@@ -176,6 +198,10 @@ def compute_evidence(
         imu_gyro_rad_s=imu_ev.gyro_rad_s,
         imu_accel_m_s2=imu_ev.accel_m_s2,
         imu_motion_rad_s=imu_ev.motion_rad_s,
+        imu_orient_deg=imu_ev.orient_deg,
+        imu_position_mm=imu_ev.position_mm,
+        head_orient_deg=head.orient_deg,
+        head_position_mm=head.position_mm,
         omega_label_rad_s=imu_ev.omega_label_rad_s,
         omega_imu_rad_s=imu_ev.omega_imu_rad_s,
         temporal_mm=fit.residual_mm,

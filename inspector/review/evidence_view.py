@@ -27,6 +27,10 @@ _FULL = math.log1p(50.0)
 _UNITS = {
     "imu_gyro_rad_s": "rad/s",
     "imu_accel_m_s2": "m/s²",
+    "imu_orient_deg": "°",
+    "imu_position_mm": "mm",
+    "head_orient_deg": "°",
+    "head_position_mm": "mm",
     "temporal_mm": "mm",
     "label_jump": "× limit",
     "stereo": "× limit",
@@ -36,6 +40,10 @@ _UNITS = {
 _TITLES = {
     "imu_gyro": "IMU gyro vs label",
     "imu_accel": "IMU accel vs label",
+    "imu_orient": "orientation via gyro",
+    "imu_position": "position via accel",
+    "head_orient": "headset orientation via gyro",
+    "head_position": "headset position via accel",
     "temporal": "temporal (robust fit)",
     "label_jump": "label jump",
     "stereo": "stereo labels",

@@ -132,6 +132,7 @@ class LabelArrays:
         timestamps_ns: (N,) int64, camera clock.
         tip_cam0_m: (N, 3) float64, labelled tip in cam0, metres.
         T_vicon_tip: (N, 4, 4) float64, labelled tip in the Vicon frame (NaN if unknown).
+        T_vicon_cam0: (N, 4, 4) float64, the headset's cam0 in the Vicon frame (NaN if unknown).
         tip_triangulated_m: (N, 3) float64, the two 2D tip labels triangulated with the rig in
             cam0 (NaN where the tip is outside either image or no rig is given).
     """
@@ -141,6 +142,7 @@ class LabelArrays:
     tip_cam0_m: NDArray[np.float64]
     T_vicon_tip: NDArray[np.float64]
     tip_triangulated_m: NDArray[np.float64]
+    T_vicon_cam0: NDArray[np.float64] | None = None
 
 
 def label_arrays(
@@ -161,6 +163,7 @@ def label_arrays(
     ts = np.empty(n, np.int64)
     tip = np.full((n, 3), np.nan)
     Tvt = np.full((n, 4, 4), np.nan)
+    Tvc = np.full((n, 4, 4), np.nan)
     uv0 = np.full((n, 2), np.nan)
     uv1 = np.full((n, 2), np.nan)
     for k, lab in enumerate(kept):
@@ -169,6 +172,7 @@ def label_arrays(
         tip[k] = lab.tip_cam0
         if lab.T_vicon_cam0 is not None:
             Tvt[k] = lab.T_vicon_cam0 @ lab.T_cam0_tip
+            Tvc[k] = lab.T_vicon_cam0
         c0, c1 = lab.cam(0), lab.cam(1)
         if c0 is not None and c1 is not None and c0.tip_in_image and c1.tip_in_image:
             uv0[k] = c0.tip_uv
@@ -179,7 +183,7 @@ def label_arrays(
         tri[ok] = np.asarray(triangulate(uv0[ok], uv1[ok]), dtype=np.float64).reshape(-1, 3)
     if n > 1 and np.any(np.diff(fi) <= 0):
         raise RecordingError("labels are not in increasing frame order", path=path, topic="/labels")
-    return LabelArrays(fi, ts, tip, Tvt, tri)
+    return LabelArrays(fi, ts, tip, Tvt, tri, Tvc)
 
 
 class ScoringSource(Protocol):
@@ -324,6 +328,8 @@ def recording_evidence(
                 pred_all[pos[f]] = xyz
     imu_of = getattr(source, "imu", None)
     imu = imu_of() if callable(imu_of) else None
+    head_of = getattr(source, "imu_headset", None)
+    imu_head = head_of() if callable(head_of) else None
     rig = getattr(source, "rig", None)
     ev = compute_evidence(
         arrays.frame_index,
@@ -332,6 +338,8 @@ def recording_evidence(
         T_vicon_tip=arrays.T_vicon_tip,
         tip_triangulated_m=arrays.tip_triangulated_m,
         imu=imu,
+        T_vicon_cam0=arrays.T_vicon_cam0,
+        imu_headset=imu_head,
         tip_pred_m=pred_all,
         rig=rig if pred_all is not None else None,
         stereo_threshold_mm=config.stereo_threshold_mm,

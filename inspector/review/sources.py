@@ -18,7 +18,7 @@ from inspector.geometry.rig import StereoRig
 from inspector.labelling.cube import hand_cube_from_metadata
 from inspector.recording import SequenceReader
 from inspector.recording.records import FrameLabel
-from inspector.recording.schema import TOPIC_IMU_CONTROLLER
+from inspector.recording.schema import TOPIC_IMU_CONTROLLER, TOPIC_IMU_HEADSET
 from inspector.tracking.inputs import ImuSeries
 from inspector.tracking.streams import read_imu
 
@@ -97,6 +97,11 @@ class RecordingSource:
         """``/imu/controller`` (tip frame, camera clock), or None when the recording has none."""
         with self._lock:
             return read_imu(self.reader, TOPIC_IMU_CONTROLLER, "tip")
+
+    def imu_headset(self) -> ImuSeries | None:
+        """``/imu/headset`` (cam0 frame, camera clock), or None when the recording has none."""
+        with self._lock:
+            return read_imu(self.reader, TOPIC_IMU_HEADSET, "cam0")
 
     def close(self) -> None:
         self.reader.close()

@@ -132,3 +132,34 @@ def test_model_disagreement_counts_depth_less_than_across() -> None:
     assert maha[1] > 3 * maha[0]
     no_pred = model_disagreement(label, np.full((2, 3), np.nan), s_along, s_across)[0]
     assert np.isnan(no_pred).all()
+
+
+def test_orientation_through_the_gyro_gives_the_size_of_a_rotation_error() -> None:
+    t, T = track(90)
+    imu = imu_for(t, gyro_bias=(0.01, -0.01, 0.005))
+    clean = imu_consistency(t, T, imu)
+    assert np.nanmax(clean.orient_deg) < 0.5
+    # A re-initialisation error of 10° decaying to 0 over 18 frames: the gyro residual sees its
+    # rate of change, the orientation check its size.
+    bad = T.copy()
+    for j, k in enumerate(range(40, 58)):
+        g = 1.0 - j / 18.0
+        err = np.eye(4)
+        err[:3, :3] = R_from_rotvec(np.array([0.0, 1.0, 0.0]) * np.radians(10.0) * g)
+        bad[k] = T[k] @ err
+    ic = imu_consistency(t, bad, imu)
+    assert ic.orient_deg[40] > 6.0 and ic.orient_deg[44] > 5.0
+    assert np.nanmax(np.r_[ic.orient_deg[:38], ic.orient_deg[60:]]) < 0.5
+
+
+def test_position_through_the_accelerometer_gives_the_size_of_an_offset() -> None:
+    t, T = track(90)
+    imu = imu_for(t, accel_bias=(0.3, -0.2, 0.4))
+    clean = imu_consistency(t, T, imu)
+    assert np.nanmax(clean.position_mm) < 2.0
+    bad = T.copy()
+    for j, k in enumerate(range(40, 58)):  # 5 cm decaying to 0 over 18 frames, no rotation
+        bad[k, :3, 3] += np.array([0.05, 0.0, 0.0]) * (1.0 - j / 18.0)
+    ic = imu_consistency(t, bad, imu)
+    assert ic.position_mm[40] > 35.0 and ic.position_mm[46] > 25.0
+    assert np.nanmax(np.r_[ic.position_mm[:38], ic.position_mm[60:]]) < 3.0
