@@ -112,6 +112,69 @@ class Tally:
         )
 
 
+def evaluate_capture(path: Path, d: Path, args: argparse.Namespace) -> dict:
+    """Score one capture with the model and without, as ``inspector score`` does; what the
+    tallies need (runs in a worker process with ``--jobs``)."""
+    import torch
+
+    from inspector.review.predictor import CheckpointPredictor
+
+    torch.set_num_threads(args.threads)  # a worker process of this script only
+    cal = Calibration.load(args.calibration)
+    predictor = CheckpointPredictor(args.ckpt, threads=args.threads)
+    config = RuleConfig()
+    truth = label_truth(path)
+    err, state = truth.err_mm, dict(truth.state)
+    if args.planted_dir is not None:
+        side = args.planted_dir / f"{path.stem}.planted.json"
+        events = json.loads(side.read_text())["events"] if side.is_file() else []
+        for f, tv in truth.t_vicon_ns.items():
+            for e in events:
+                if e["start_vicon_ns"] <= tv < e["end_vicon_ns"] and state[f] == "ok":
+                    state[f] = "planted " + e["kind"]
+    out: dict = {"err": err, "state": state}
+    for key, pred in (("model", predictor), ("no_model", None)):
+        db = d / f"{path.stem}.{key}.sqlite"
+        src = RecordingSource(path)
+        with ReviewStore(db, create=True) as store:
+            s = score_recording(store, src, pred, config=config, calibration=cal)
+            rec = store.recordings()[0]
+            spans = [(i.frame_start, i.frame_end) for i in store.items(status="open")]
+            stored = store.evidence(rec.id)
+            assert stored is not None
+            if key == "model":
+                arrays = label_arrays(src.labels(), triangulate=src.triangulate)
+                pred_all = np.full((len(arrays.frame_index), 3), np.nan)
+                pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
+                mid = store.model_id(predictor.name, predictor.checkpoint_sha256)
+                for f, _e, xyz in store.scores(rec.id, mid):
+                    if xyz is not None:
+                        pred_all[pos[f]] = xyz
+                old, _sev, _err = evaluate(
+                    arrays.frame_index,
+                    arrays.timestamps_ns,
+                    tip_gt_m=arrays.tip_cam0_m,
+                    tip_pred_m=pred_all,
+                    T_vicon_tip=arrays.T_vicon_tip,
+                    tip_triangulated_m=arrays.tip_triangulated_m,
+                    config=config,
+                )
+                out["today"] = [(o.frame_start, o.frame_end) for o in old]
+                out["rule3"] = stored.evidence.tip_error_mm
+                kept = stored.evidence.frame_index
+                out["y"] = np.array([err[int(f)] > args.fault_mm for f in kept])
+        src.close()
+        out[key] = {
+            "spans": spans,
+            "probability": stored.probability,
+            "min_probability": s.min_probability,
+            "line": f"{path.name} [{key}]: {s.kept} kept, "
+            f"{sum(e > args.fault_mm for e in err.values())} faulty, {s.queued} items "
+            f"({s.subset}, p >= {s.min_probability:.3f})",
+        }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recordings", nargs="+", type=Path)
@@ -119,6 +182,7 @@ def main() -> None:
     ap.add_argument("--calibration", type=Path, default=None)
     ap.add_argument("--fault-mm", type=float, default=30.0)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--jobs", type=int, default=1, help="captures scored in parallel processes")
     ap.add_argument("--png", type=Path, default=None, help="draw the precision-recall curves")
     ap.add_argument("--db-dir", type=Path, default=None, help="keep the databases here")
     ap.add_argument(
@@ -129,16 +193,12 @@ def main() -> None:
         "event count under its kind",
     )
     args = ap.parse_args()
-    from inspector.review.predictor import CheckpointPredictor
-
     cal = Calibration.load(args.calibration)
     trained = set(cal.trained_on.get("users", []))
     truths = {p: label_truth(p) for p in args.recordings}
     clash = sorted({t.user for t in truths.values() if t.user in trained})
     if clash:
         raise SystemExit(f"users {clash} were used to fit the calibration: not held out")
-    predictor = CheckpointPredictor(args.ckpt, threads=args.threads)
-    config = RuleConfig()
     tallies = {k: Tally() for k in ("today", "model", "no_model")}
     scores: dict[str, list[np.ndarray]] = {"model": [], "no_model": [], "rule3": []}
     ys: list[np.ndarray] = []
@@ -147,62 +207,26 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = args.db_dir or Path(tmp)
         d.mkdir(parents=True, exist_ok=True)
-        for path in args.recordings:
-            truth = truths[path]
-            err, state = truth.err_mm, dict(truth.state)
-            if args.planted_dir is not None:
-                side = args.planted_dir / f"{path.stem}.planted.json"
-                events = json.loads(side.read_text())["events"] if side.is_file() else []
-                for f, tv in truth.t_vicon_ns.items():
-                    for e in events:
-                        if e["start_vicon_ns"] <= tv < e["end_vicon_ns"] and state[f] == "ok":
-                            state[f] = "planted " + e["kind"]
-            combos[(truth.session.get("controller"), truth.session.get("lighting"))] += 1
-            for key, pred in (("model", predictor), ("no_model", None)):
-                db = d / f"{path.stem}.{key}.sqlite"
-                src = RecordingSource(path)
-                with ReviewStore(db, create=True) as store:
-                    s = score_recording(store, src, pred, config=config, calibration=cal)
-                    rec = store.recordings()[0]
-                    spans = [(i.frame_start, i.frame_end) for i in store.items(status="open")]
-                    stored = store.evidence(rec.id)
-                    assert stored is not None
-                    if key == "model":
-                        arrays = label_arrays(src.labels(), triangulate=src.triangulate)
-                        pred_all = np.full((len(arrays.frame_index), 3), np.nan)
-                        pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
-                        for f, _e, xyz in store.scores(
-                            rec.id, store.model_id(predictor.name, predictor.checkpoint_sha256)
-                        ):
-                            if xyz is not None:
-                                pred_all[pos[f]] = xyz
-                        old, _sev, _err = evaluate(
-                            arrays.frame_index,
-                            arrays.timestamps_ns,
-                            tip_gt_m=arrays.tip_cam0_m,
-                            tip_pred_m=pred_all,
-                            T_vicon_tip=arrays.T_vicon_tip,
-                            tip_triangulated_m=arrays.tip_triangulated_m,
-                            config=config,
-                        )
-                        tallies["today"].add(
-                            [(o.frame_start, o.frame_end) for o in old], err, state, args.fault_mm
-                        )
-                        scores["rule3"].append(stored.evidence.tip_error_mm)
-                        ys.append(
-                            np.array(
-                                [err[int(f)] > args.fault_mm for f in stored.evidence.frame_index]
-                            )
-                        )
-                src.close()
-                tallies[key].add(spans, err, state, args.fault_mm)
-                scores[key].append(stored.probability)
-                points[key] = s.min_probability
-                print(
-                    f"{path.name} [{key}]: {s.kept} kept, "
-                    f"{sum(e > args.fault_mm for e in err.values())} faulty, {s.queued} items "
-                    f"({s.subset}, p >= {s.min_probability:.3f})"
-                )
+        jobs = [(path, d, args) for path in args.recordings]
+        if args.jobs > 1:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(args.jobs) as pool:
+                results = pool.starmap(evaluate_capture, jobs)
+        else:
+            results = [evaluate_capture(*j) for j in jobs]
+    for path, r in zip(args.recordings, results, strict=True):
+        truth = truths[path]
+        combos[(truth.session.get("controller"), truth.session.get("lighting"))] += 1
+        err, state = r["err"], r["state"]
+        tallies["today"].add(r["today"], err, state, args.fault_mm)
+        scores["rule3"].append(r["rule3"])
+        ys.append(r["y"])
+        for key in ("model", "no_model"):
+            tallies[key].add(r[key]["spans"], err, state, args.fault_mm)
+            scores[key].append(r[key]["probability"])
+            points[key] = r[key]["min_probability"]
+            print(r[key]["line"])
     y = np.concatenate(ys)
     print(
         f"\n{len(args.recordings)} held-out captures, users "

@@ -98,7 +98,7 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             parser.add_argument(
                 "--target-recall",
                 type=float,
-                default=0.97,
+                default=0.99,
                 help="recall on these captures that the default operating point keeps",
             )
             parser.set_defaults(func=_score_calibrate)

@@ -348,7 +348,7 @@ def fit_calibration(
     faulty: Sequence[NDArray[np.bool_]],
     *,
     fault_mm: float = 30.0,
-    target_recall: float = 0.97,
+    target_recall: float = 0.99,
     ridge: float = 1.0,
     trained_on: dict[str, Any] | None = None,
 ) -> Calibration:
