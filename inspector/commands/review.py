@@ -101,6 +101,13 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
                 default=0.99,
                 help="recall on these captures that the default operating point keeps",
             )
+            parser.add_argument(
+                "--min-precision",
+                type=float,
+                default=0.9,
+                help="the default operating point is the lowest probability whose frame "
+                "precision on these captures is still this high",
+            )
             parser.set_defaults(func=_score_calibrate)
     elif name == "review":
         parser.add_argument("--db", type=Path, required=True, help="review database")
@@ -313,6 +320,7 @@ def _score_calibrate(args: argparse.Namespace) -> int:
         faulty,
         fault_mm=args.fault_mm,
         target_recall=args.target_recall,
+        min_precision=args.min_precision,
         trained_on={
             "users": users,
             "captures": [p.name for p in recordings],

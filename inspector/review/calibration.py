@@ -334,13 +334,24 @@ def _sigmoid(z: FloatArray) -> FloatArray:
     return 0.5 * (1.0 + np.tanh(0.5 * z))
 
 
-def operating_point(p: FloatArray, y: NDArray[np.bool_], *, target_recall: float) -> float:
-    """The highest threshold whose recall on (p, y) is at least ``target_recall``."""
+def operating_point(
+    p: FloatArray, y: NDArray[np.bool_], *, target_recall: float, min_precision: float = 0.9
+) -> float:
+    """The default threshold: the lowest one whose frame precision on (p, y) is still at least
+    ``min_precision`` (as many errors found as a reviewer's time allows), but never above the
+    highest one that keeps ``target_recall``; where no threshold is that precise, the latter."""
     pos = np.sort(p[y])[::-1]
     if len(pos) == 0:
         return 0.5
     k = min(int(math.ceil(target_recall * len(pos))), len(pos)) - 1
-    return float(np.floor(pos[k] * 1e4) / 1e4)
+    t_recall = float(pos[k])
+    order = np.argsort(-p, kind="stable")
+    ps, ys = p[order], y[order]
+    prec = np.cumsum(ys) / np.arange(1, len(ys) + 1)
+    last = np.r_[ps[1:] != ps[:-1], True]  # the operating points (after ties)
+    ok = last & (prec >= min_precision)
+    t = float(ps[np.flatnonzero(ok)[-1]]) if ok.any() else t_recall
+    return float(np.floor(min(t, t_recall) * 1e4) / 1e4)
 
 
 def fit_calibration(
@@ -349,6 +360,7 @@ def fit_calibration(
     *,
     fault_mm: float = 30.0,
     target_recall: float = 0.99,
+    min_precision: float = 0.9,
     ridge: float = 1.0,
     trained_on: dict[str, Any] | None = None,
 ) -> Calibration:
@@ -359,6 +371,7 @@ def fit_calibration(
             smaller subsets are fitted on the same frames with those columns dropped).
         faulty: per recording, (N,) bool: the frame's label is more than ``fault_mm`` off.
         target_recall: the recall each subset's default operating point keeps on these frames.
+        min_precision: the operating point is the lowest threshold still this precise there.
     """
     if len(sets) != len(faulty) or not sets:
         raise ValueError("one faulty mask per evidence set, at least one set")
@@ -383,7 +396,7 @@ def fit_calibration(
             w = np.zeros(len(feats))
             w[keep] = w2
         p = _sigmoid(b + X @ w)
-        t = operating_point(p, y, target_recall=target_recall)
+        t = operating_point(p, y, target_recall=target_recall, min_precision=min_precision)
         q = p >= t
         models[name] = SubsetModel(
             tuple(f.name for f in feats),
