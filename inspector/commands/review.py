@@ -65,11 +65,11 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
             help="queue frames whose 2D labels triangulate this far from the 3D label",
         )
         parser.add_argument("--batch-size", type=int, default=16)
-        parser.add_argument(
-            "--double-review", action="store_true", help="new items need two agreeing verdicts"
-        )
         parser.add_argument("--threads", type=int, default=None, help="torch threads")
         if name == "score":
+            parser.add_argument(
+                "--double-review", action="store_true", help="new items need two agreeing verdicts"
+            )
             parser.add_argument(
                 "--calibration",
                 type=Path,
