@@ -194,13 +194,14 @@ def test_filter_by_error_and_reason(app: ReviewApp, db: Path, browser) -> None:
     page.get_by_label("Max error (mm)").fill("0")
     page.get_by_label("Max error (mm)").press("Tab")
     page.get_by_label("Reason").click()
-    page.get_by_role("option", name="label_jump").click()
+    # (an item's reasons are the evidence sources that raised its label-error probability)
+    page.get_by_role("option", name="tip_error").click()
     time.sleep(0.3)
     page.get_by_role("button", name="Apply filters").click()
     page.get_by_text("Filters applied.").wait_for(timeout=10000)
     item = current_item(page)
     with ReviewStore(db) as s:
-        assert "label_jump" in s.item(item).rules
+        assert "tip_error" in s.item(item).rules
     page.close()
 
 
