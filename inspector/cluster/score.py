@@ -35,6 +35,7 @@ from typing import Any
 from numpy.typing import NDArray
 
 from inspector.errors import InputError
+from inspector.review.calibration import Calibration
 from inspector.review.rules import RuleConfig
 from inspector.review.scoring import (
     ScoreSummary,
@@ -154,6 +155,8 @@ def score_on_ray(
     threads: int | None = None,
     chunk_batches: int = CHUNK_BATCHES,
     required_verdicts: int = 1,
+    calibration: Calibration | None = None,
+    min_probability: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     on_summary: Callable[[Path, ScoreSummary], None] | None = None,
 ) -> list[ScoreSummary]:
@@ -162,6 +165,8 @@ def score_on_ray(
     Args:
         workers: inference actors (default: the cluster's CPUs).
         threads: torch threads per actor (default 1).
+        calibration, min_probability: the label-error calibration and the queue's threshold,
+            as for ``scoring.score_recording``.
         progress: ``progress(done, total)`` frames, after each batch is committed.
         on_summary: called per recording, in order, once its queue is updated.
 
@@ -192,7 +197,12 @@ def score_on_ray(
             while len(summaries) < len(plans) and remaining[len(summaries)] == 0:
                 k = len(summaries)
                 s = finish_recording(
-                    store, plans[k], config=config, required_verdicts=required_verdicts
+                    store,
+                    plans[k],
+                    config=config,
+                    calibration=calibration,
+                    min_probability=min_probability,
+                    required_verdicts=required_verdicts,
                 )
                 summaries.append(s)
                 if on_summary is not None:

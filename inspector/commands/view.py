@@ -88,6 +88,14 @@ def _configure_view(parser: argparse.ArgumentParser) -> None:
         "against its null over time, IG heatmaps over the images, the images with the markers "
         "painted out",
     )
+    parser.add_argument(
+        "--db",
+        type=Path,
+        default=None,
+        metavar="REVIEW.sqlite",
+        help="review database of inspector score: its label-error probability of each frame "
+        "as a time series beside the errors",
+    )
     parser.add_argument("--frames", metavar="A:B", help="frame range (Python slice, e.g. 100:400)")
     parser.add_argument("--every", type=int, default=1, metavar="N", help="log every N-th frame")
     parser.add_argument(
@@ -218,6 +226,47 @@ def _log_anchor_layer(rec, source, start: int, stop: int, every: int) -> None:
     )
 
 
+def _stored_evidence(db: Path, source):
+    """This sequence's stored evidence in the review database (InputError if it has none)."""
+    from inspector.review.store import ReviewStore
+
+    sid = source.sequence.sequence_id
+    with ReviewStore(db, read_only=True) as store:
+        known = {r.sequence_id: r for r in store.recordings()}
+        if sid not in known:
+            raise InputError(
+                f"sequence {sid!r} was not scored in this review database", path=db, field="--db"
+            )
+        stored = store.evidence(known[sid].id)
+    if stored is None:
+        raise InputError(
+            "no label-error probabilities (scored before schema 5): run inspector score again",
+            path=db,
+        )
+    return stored
+
+
+def _log_label_error(rec, db: Path, source, start: int, stop: int) -> None:
+    """The review database's probability of this sequence's frames in [start, stop)."""
+    import numpy as np
+
+    from inspector.views.label_error_rerun import log_label_error
+
+    stored = _stored_evidence(db, source)
+    ts = source.timestamps_ns
+    fi = stored.evidence.frame_index
+    sel = (fi >= start) & (fi < stop)
+    log_label_error(
+        rec,
+        fi[sel],
+        stored.evidence.timestamps_ns[sel],
+        stored.probability[sel],
+        t0_ns=int(ts[start]),
+        threshold=None,
+    )
+    log.info("%s: label-error probability of %d frames", db, int(np.sum(sel)))
+
+
 def _wait_for_ctrl_c(message: str) -> None:
     print(message, flush=True)
     stop = threading.Event()
@@ -303,6 +352,8 @@ def run_view(args: argparse.Namespace) -> int:
             _log_anchor_layer(rec, source, start, stop, args.every)
             for audit in audits:
                 _log_audit(rec, audit, source, start, stop)
+            if getattr(args, "db", None) is not None:
+                _log_label_error(rec, args.db, source, start, stop)
             if output is not None:
                 output.commit()
             else:
@@ -338,6 +389,14 @@ def _configure_serve(parser: argparse.ArgumentParser) -> None:
         help="marker audit of this sequence (inspector audit): the verdict, the markers' effect "
         "against its null, IG heatmap over the images, markers painted out, frames to look at",
     )
+    parser.add_argument(
+        "--db",
+        type=Path,
+        default=None,
+        metavar="REVIEW.sqlite",
+        help="review database of inspector score: the label-error probability of each frame "
+        "as a chart",
+    )
     parser.add_argument("--port", type=int, default=8080, help="HTTP port (default 8080)")
     parser.add_argument(
         "--host", default="127.0.0.1", help="interface to bind (default loopback only)"
@@ -361,8 +420,13 @@ def run_serve(args: argparse.Namespace) -> int:
             layer = AuditLayerData(
                 audit.records, lambda ts: audit.maps(ts).maps, audit.meta, audit.result
             )
+        stored = None if args.db is None else _stored_evidence(args.db, source)
         app = ViserApp(source, host=args.host, port=args.port, audit=layer)
         stack.callback(app.stop)
+        if stored is not None:
+            from inspector.views.label_error_viser import LabelErrorPanel
+
+            LabelErrorPanel(app.server, stored.evidence.frame_index, stored.probability)
         _wait_for_ctrl_c(f"viser: {app.url} — press Ctrl-C to stop")
     return 0
 

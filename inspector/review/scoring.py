@@ -4,10 +4,14 @@ Streaming and resumable: the kept frames of one recording are decoded (and, for 
 ``preprocess`` / ``infer``, resized into network inputs) in batches on a background thread while
 the model predicts the previous batch; each batch's predictions are committed to the
 review database (``frame_scores``) before the next one starts, so an interrupted run resumes at
-the first frame that model has not scored. When every frame is scored the rules
-(:mod:`inspector.review.rules`) run on the whole recording and :meth:`ReviewStore.sync_items`
-updates the queue; frames a reviewer already decided are not queued again, so re-scoring with a
-new model adds and updates items and never loses a decision.
+the first frame that model has not scored. When every frame is scored, each kept frame's evidence
+(:mod:`inspector.review.evidence`: controller IMU, temporal consistency, the model's
+disagreement, the rules of :mod:`inspector.review.rules`) and its calibrated label-error
+probability (:mod:`inspector.review.calibration`) are stored (``frame_evidence``), and
+:meth:`ReviewStore.sync_items` makes the queue the frames at or above the threshold, likeliest
+first; frames a reviewer already decided are not queued again, so re-scoring with a new model adds
+and updates items and never loses a decision. Without a model (``predictor=None``) only the
+model-free evidence counts.
 """
 
 from __future__ import annotations
@@ -26,7 +30,10 @@ from numpy.typing import NDArray
 from inspector.errors import RecordingError
 from inspector.recording.records import FrameLabel
 
-from .rules import RuleConfig, evaluate
+from .calibration import Calibration
+from .evidence_set import EvidenceSet, compute_evidence
+from .probability_queue import probability_stretches
+from .rules import RuleConfig
 from .store import ReviewStore, ScoreDetail
 
 log = logging.getLogger(__name__)
@@ -88,10 +95,7 @@ class PredictionBatch:
         """Row ``k`` as stored in ``frame_scores`` (NaN becomes None)."""
 
         def four(a: NDArray) -> tuple[float, float, float, float] | None:
-            if not np.isfinite(a).all():
-                return None
-            v0, v1, v2, v3 = (float(v) for v in a)
-            return v0, v1, v2, v3
+            return tuple(float(v) for v in a) if np.isfinite(a).all() else None
 
         s = float(self.score[k])
         return ScoreDetail(
@@ -128,6 +132,7 @@ class LabelArrays:
         timestamps_ns: (N,) int64, camera clock.
         tip_cam0_m: (N, 3) float64, labelled tip in cam0, metres.
         T_vicon_tip: (N, 4, 4) float64, labelled tip in the Vicon frame (NaN if unknown).
+        T_vicon_cam0: (N, 4, 4) float64, the headset's cam0 in the Vicon frame (NaN if unknown).
         tip_triangulated_m: (N, 3) float64, the two 2D tip labels triangulated with the rig in
             cam0 (NaN where the tip is outside either image or no rig is given).
     """
@@ -137,6 +142,7 @@ class LabelArrays:
     tip_cam0_m: NDArray[np.float64]
     T_vicon_tip: NDArray[np.float64]
     tip_triangulated_m: NDArray[np.float64]
+    T_vicon_cam0: NDArray[np.float64] | None = None
 
 
 def label_arrays(
@@ -157,6 +163,7 @@ def label_arrays(
     ts = np.empty(n, np.int64)
     tip = np.full((n, 3), np.nan)
     Tvt = np.full((n, 4, 4), np.nan)
+    Tvc = np.full((n, 4, 4), np.nan)
     uv0 = np.full((n, 2), np.nan)
     uv1 = np.full((n, 2), np.nan)
     for k, lab in enumerate(kept):
@@ -165,6 +172,7 @@ def label_arrays(
         tip[k] = lab.tip_cam0
         if lab.T_vicon_cam0 is not None:
             Tvt[k] = lab.T_vicon_cam0 @ lab.T_cam0_tip
+            Tvc[k] = lab.T_vicon_cam0
         c0, c1 = lab.cam(0), lab.cam(1)
         if c0 is not None and c1 is not None and c0.tip_in_image and c1.tip_in_image:
             uv0[k] = c0.tip_uv
@@ -175,7 +183,7 @@ def label_arrays(
         tri[ok] = np.asarray(triangulate(uv0[ok], uv1[ok]), dtype=np.float64).reshape(-1, 3)
     if n > 1 and np.any(np.diff(fi) <= 0):
         raise RecordingError("labels are not in increasing frame order", path=path, topic="/labels")
-    return LabelArrays(fi, ts, tip, Tvt, tri)
+    return LabelArrays(fi, ts, tip, Tvt, tri, Tvc)
 
 
 class ScoringSource(Protocol):
@@ -199,6 +207,15 @@ class ScoringSource(Protocol):
 
 @dataclass
 class ScoreSummary:
+    """What one scoring did.
+
+    Attributes:
+        subset: the evidence combination the probability came from (``imu+model``, ``imu``,
+            ``model``, ``none``).
+        min_probability: the threshold frames were queued at.
+        missing: the evidence sources this recording lacked (``imu``, ``model``).
+    """
+
     sequence_id: str
     kept: int
     predicted: int
@@ -207,6 +224,9 @@ class ScoreSummary:
     updated: int
     retired: int
     queued: int
+    subset: str = "none"
+    min_probability: float = 0.5
+    missing: tuple[str, ...] = ()
 
 
 def _prefetch(
@@ -282,18 +302,24 @@ class ScoringPlan:
         return [t[i : i + batch_size] for i in range(0, len(t), batch_size)]
 
 
-def plan_recording(
-    store: ReviewStore, source: ScoringSource, predictor: TipPredictor
-) -> ScoringPlan:
-    """Registers ``source`` (recording, kept frames, model) and finds the frames left to score."""
+def _register(store: ReviewStore, source: ScoringSource) -> tuple[int, LabelArrays, int]:
+    """Registers ``source`` and its kept frames: (recording id, label arrays, ``/labels`` count)."""
     labels = source.labels()
     arrays = label_arrays(labels, triangulate=source.triangulate, path=source.path)
     rec = store.add_recording(source.sequence_id, source.path, num_frames=len(labels))
     store.put_frames(rec.id, arrays.frame_index.tolist(), arrays.timestamps_ns.tolist())
+    return rec.id, arrays, len(labels)
+
+
+def plan_recording(
+    store: ReviewStore, source: ScoringSource, predictor: TipPredictor
+) -> ScoringPlan:
+    """Registers ``source`` (recording, kept frames, model) and finds the frames left to score."""
+    rec_id, arrays, num_labels = _register(store, source)
     model_id = store.model_id(predictor.name, predictor.checkpoint_sha256)
-    done = store.scored_frames(rec.id, model_id)
+    done = store.scored_frames(rec_id, model_id)
     todo = tuple(int(f) for f in arrays.frame_index if int(f) not in done)
-    return ScoringPlan(source, arrays, rec.id, model_id, len(labels), todo, len(done))
+    return ScoringPlan(source, arrays, rec_id, model_id, num_labels, todo, len(done))
 
 
 def check_batch_output(out: Any, n: int, path: Path) -> PredictionBatch:
@@ -331,90 +357,273 @@ def store_batch(
     )
 
 
-def finish_recording(
-    store: ReviewStore,
-    plan: ScoringPlan,
-    *,
-    config: RuleConfig | None = None,
-    required_verdicts: int = 1,
-) -> ScoreSummary:
-    """Once every kept frame is scored: the rules on the whole recording, then the queue."""
-    config = config or RuleConfig()
-    arrays = plan.arrays
-    n = len(arrays.frame_index)
-    pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
-    pred_all = np.full((n, 3), np.nan)
-    for f, _err, xyz in store.scores(plan.recording_id, plan.model_id):
-        if xyz is not None and f in pos:
-            pred_all[pos[f]] = xyz
-    exclude = np.zeros(n, bool)
-    for lo, hi in store.decided_frame_ranges(plan.recording_id):
-        exclude |= (arrays.frame_index >= lo) & (arrays.frame_index <= hi)
-    stretches, _sev, _err = evaluate(
-        arrays.frame_index,
-        arrays.timestamps_ns,
-        tip_gt_m=arrays.tip_cam0_m,
-        tip_pred_m=pred_all,
-        T_vicon_tip=arrays.T_vicon_tip,
-        tip_triangulated_m=arrays.tip_triangulated_m,
-        config=config,
-        exclude=exclude,
-    )
-    counts = store.sync_items(
-        plan.recording_id,
-        [s.as_dict() for s in stretches],
-        model_id=plan.model_id,
-        required_verdicts=required_verdicts,
-    )
-    log.info(
-        "%s: %d kept frames, %d predicted, %d queued (%s)",
-        plan.source.sequence_id,
-        n,
-        len(plan.todo),
-        len(stretches),
-        counts,
-    )
-    return ScoreSummary(
-        sequence_id=plan.source.sequence_id,
-        kept=n,
-        predicted=len(plan.todo),
-        resumed=plan.resumed,
-        queued=len(stretches),
-        **counts,
-    )
+@dataclass(frozen=True, eq=False)
+class RecordingEvidence:
+    """One recording, registered in the store, with every kept frame's evidence.
+
+    Attributes:
+        recording_id, model_id: its ids in the store (model None: no model ran).
+        arrays: its kept frames' labels.
+        evidence: the evidence of those frames.
+        predicted, resumed: frames the model predicted now / had predicted before.
+    """
+
+    recording_id: int
+    model_id: int | None
+    arrays: LabelArrays
+    evidence: EvidenceSet
+    predicted: int
+    resumed: int
 
 
-def score_recording(
+def recording_evidence(
     store: ReviewStore,
     source: ScoringSource,
-    predictor: TipPredictor,
+    predictor: TipPredictor | None,
     *,
     config: RuleConfig | None = None,
     batch_size: int = 16,
-    required_verdicts: int = 1,
     progress: Callable[[int], object] | None = None,
     on_total: Callable[[int], None] | None = None,
-) -> ScoreSummary:
-    """Predict every kept frame not yet scored by this model, then update the queue.
+) -> RecordingEvidence:
+    """Register the recording, predict the frames the model has not scored yet (resumable) and
+    compute every kept frame's evidence (nothing is queued; ``score-calibrate`` fits on this).
 
     Args:
         progress: called with the number of frames just predicted (e.g. ``tqdm.update``).
         on_total: called once, before the first prediction, with the number of frames this
             run predicts (kept frames not yet scored), the total ``progress`` counts up to.
     """
-    # The optional capabilities TipPredictor's docstring lists, looked up by name.
+    config = config or RuleConfig()
+    if predictor is None:
+        rec_id, arrays, _ = _register(store, source)
+        if on_total is not None:
+            on_total(0)
+        return _evidence(store, source, rec_id, None, arrays, config, predicted=0, resumed=0)
+    _bind(predictor, source)
+    plan = plan_recording(store, source, predictor)
+    if on_total is not None:
+        on_total(len(plan.todo))
+    _predict(store, source, predictor, plan, batch_size, progress)
+    return _evidence(
+        store,
+        source,
+        plan.recording_id,
+        plan.model_id,
+        plan.arrays,
+        config,
+        predicted=len(plan.todo),
+        resumed=plan.resumed,
+    )
+
+
+def _evidence(
+    store: ReviewStore,
+    source: ScoringSource,
+    recording_id: int,
+    model_id: int | None,
+    arrays: LabelArrays,
+    config: RuleConfig,
+    *,
+    predicted: int,
+    resumed: int,
+) -> RecordingEvidence:
+    """Every kept frame's evidence, with the model's stored predictions (``model_id``)."""
+    n = len(arrays.frame_index)
+    pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
+    pred_all = None
+    if model_id is not None:
+        pred_all = np.full((n, 3), np.nan)
+        for f, _err, xyz in store.scores(recording_id, model_id):
+            if xyz is not None and f in pos:
+                pred_all[pos[f]] = xyz
+    imu_of = getattr(source, "imu", None)
+    imu = imu_of() if callable(imu_of) else None
+    head_of = getattr(source, "imu_headset", None)
+    imu_head = head_of() if callable(head_of) else None
+    rig = getattr(source, "rig", None)
+    ev = compute_evidence(
+        arrays.frame_index,
+        arrays.timestamps_ns,
+        tip_cam0_m=arrays.tip_cam0_m,
+        T_vicon_tip=arrays.T_vicon_tip,
+        tip_triangulated_m=arrays.tip_triangulated_m,
+        imu=imu,
+        T_vicon_cam0=arrays.T_vicon_cam0,
+        imu_headset=imu_head,
+        tip_pred_m=pred_all,
+        rig=rig if pred_all is not None else None,
+        stereo_threshold_mm=config.stereo_threshold_mm,
+        limits=config.limits,
+    )
+    return RecordingEvidence(recording_id, model_id, arrays, ev, predicted, resumed)
+
+
+def score_recording(
+    store: ReviewStore,
+    source: ScoringSource,
+    predictor: TipPredictor | None,
+    *,
+    config: RuleConfig | None = None,
+    calibration: Calibration | None = None,
+    min_probability: float | None = None,
+    batch_size: int = 16,
+    required_verdicts: int = 1,
+    progress: Callable[[int], object] | None = None,
+    on_total: Callable[[int], None] | None = None,
+) -> ScoreSummary:
+    """Predict every kept frame not yet scored by this model, weigh the evidence, update the queue.
+
+    Every kept frame's evidence (:func:`~.evidence_set.compute_evidence`: controller IMU,
+    temporal consistency, the model's disagreement, the label rules) and its label-error
+    probability (``calibration``, default the bundled one) are stored in ``frame_evidence``; the
+    frames at or above ``min_probability`` (default: the calibration's operating point for the
+    evidence this recording has) become the open queue, ordered by probability.
+
+    Args:
+        predictor: the model, or None (``score --no-model``): model-free evidence only.
+        progress: called with the number of frames just predicted (e.g. ``tqdm.update``).
+        on_total: called once, before the first prediction, with the number of frames to predict.
+    """
+    config = config or RuleConfig()
+    prep = recording_evidence(
+        store,
+        source,
+        predictor,
+        config=config,
+        batch_size=batch_size,
+        progress=progress,
+        on_total=on_total,
+    )
+    return _queue(
+        store,
+        source,
+        prep,
+        config=config,
+        calibration=calibration,
+        min_probability=min_probability,
+        required_verdicts=required_verdicts,
+    )
+
+
+def finish_recording(
+    store: ReviewStore,
+    plan: ScoringPlan,
+    *,
+    config: RuleConfig | None = None,
+    calibration: Calibration | None = None,
+    min_probability: float | None = None,
+    required_verdicts: int = 1,
+) -> ScoreSummary:
+    """Once every kept frame of ``plan`` is scored (by any runner: ``inspector.cluster``): the
+    evidence, the label-error probability and the queue, as :func:`score_recording` does."""
+    config = config or RuleConfig()
+    prep = _evidence(
+        store,
+        plan.source,
+        plan.recording_id,
+        plan.model_id,
+        plan.arrays,
+        config,
+        predicted=len(plan.todo),
+        resumed=plan.resumed,
+    )
+    return _queue(
+        store,
+        plan.source,
+        prep,
+        config=config,
+        calibration=calibration,
+        min_probability=min_probability,
+        required_verdicts=required_verdicts,
+    )
+
+
+def _queue(
+    store: ReviewStore,
+    source: ScoringSource,
+    prep: RecordingEvidence,
+    *,
+    config: RuleConfig,
+    calibration: Calibration | None,
+    min_probability: float | None,
+    required_verdicts: int,
+) -> ScoreSummary:
+    """Stores the evidence and probabilities of ``prep`` and syncs the recording's queue."""
+    calibration = calibration or Calibration.load()
+    rec_id, model_id, arrays, ev = prep.recording_id, prep.model_id, prep.arrays, prep.evidence
+    n = len(arrays.frame_index)
+    fp = calibration.probability(ev)
+    store.put_evidence(rec_id, model_id, ev, fp.probability, fp.subset)
+    threshold = fp.min_probability if min_probability is None else float(min_probability)
+    exclude = np.zeros(n, bool)
+    for lo, hi in store.decided_frame_ranges(rec_id):
+        exclude |= (arrays.frame_index >= lo) & (arrays.frame_index <= hi)
+    stretches = probability_stretches(
+        arrays.frame_index,
+        arrays.timestamps_ns,
+        fp.probability,
+        fp.contributions,
+        min_probability=threshold,
+        err_mm=ev.tip_error_mm,
+        join_gap=config.join_gap,
+        max_stretch=config.max_stretch,
+        exclude=exclude,
+    )
+    counts = store.sync_items(
+        rec_id,
+        [s.as_dict() for s in stretches],
+        model_id=model_id,
+        required_verdicts=required_verdicts,
+    )
+    missing = [] if ev.has_imu else ["imu"]
+    if prep.model_id is None:
+        missing.append("model")
+    log.info(
+        "%s: %d kept frames, %d predicted, %d queued at p >= %.3f (%s; evidence %s)",
+        source.sequence_id,
+        n,
+        prep.predicted,
+        len(stretches),
+        threshold,
+        counts,
+        fp.subset,
+    )
+    return ScoreSummary(
+        sequence_id=source.sequence_id,
+        kept=n,
+        predicted=prep.predicted,
+        resumed=prep.resumed,
+        queued=len(stretches),
+        subset=fp.subset,
+        min_probability=threshold,
+        missing=tuple(missing),
+        **counts,
+    )
+
+
+def _bind(predictor: TipPredictor, source: ScoringSource) -> None:
+    """The optional capabilities TipPredictor's docstring lists, looked up by name."""
     bind, rig = getattr(predictor, "bind", None), getattr(source, "rig", None)
     if callable(bind) and rig is not None:
         bind(rig)  # models that lift pixels to 3D need the recording's rig
-    stored = getattr(predictor, "predict_frames", None)
-    if callable(stored):
+    if callable(getattr(predictor, "predict_frames", None)):
         bind_source = getattr(predictor, "bind_source", None)
         assert callable(bind_source), "a predictor of stored predictions has bind_source"
         bind_source(source)
-    plan = plan_recording(store, source, predictor)
+
+
+def _predict(
+    store: ReviewStore,
+    source: ScoringSource,
+    predictor: TipPredictor,
+    plan: ScoringPlan,
+    batch_size: int,
+    progress: Callable[[int], object] | None,
+) -> None:
+    """Predict the plan's frames in its batches, committing each batch's scores."""
+    stored = getattr(predictor, "predict_frames", None)
     batches = plan.batches(batch_size)
-    if on_total is not None:
-        on_total(len(plan.todo))
     # A predictor that splits preprocessing from inference gets it done on the decode thread.
     prepare = getattr(predictor, "preprocess", None)
     infer = getattr(predictor, "infer", None)
@@ -433,4 +642,3 @@ def score_recording(
         store_batch(store, plan, frames, check_batch_output(out, len(frames), source.path))
         if progress is not None:
             progress(len(frames))
-    return finish_recording(store, plan, config=config, required_verdicts=required_verdicts)

@@ -19,12 +19,16 @@ from inspector.labelling.cube import hand_cube_from_metadata
 from inspector.recording import SequenceReader
 from inspector.recording.inputs import require_labels
 from inspector.recording.records import FrameLabel
+from inspector.recording.schema import TOPIC_IMU_CONTROLLER, TOPIC_IMU_HEADSET
+from inspector.tracking.inputs import ImuSeries
+from inspector.tracking.streams import read_imu
 
 LABELS_TOPIC = "/labels"
 
 
 class RecordingSource:
-    """One labelled recording: its labels, image pairs and rig (a :class:`ScoringSource`).
+    """One labelled recording: its labels, image pairs, rig and controller IMU (a
+    :class:`ScoringSource`).
 
     Raises:
         RecordingError: not a labelled recording (no ``/labels``), or unreadable.
@@ -87,6 +91,16 @@ class RecordingSource:
 
     def triangulate(self, uv0: NDArray, uv1: NDArray) -> NDArray[np.float64]:
         return self.rig.triangulate(uv0, uv1).points
+
+    def imu(self) -> ImuSeries | None:
+        """``/imu/controller`` (tip frame, camera clock), or None when the recording has none."""
+        with self._lock:
+            return read_imu(self.reader, TOPIC_IMU_CONTROLLER, "tip")
+
+    def imu_headset(self) -> ImuSeries | None:
+        """``/imu/headset`` (cam0 frame, camera clock), or None when the recording has none."""
+        with self._lock:
+            return read_imu(self.reader, TOPIC_IMU_HEADSET, "cam0")
 
     def close(self) -> None:
         self.reader.close()
