@@ -148,7 +148,7 @@ def imu_consistency(
     if imu is None or len(imu) < 2 or n < 2:
         return ImuConsistency.missing(n)
     R, p = T[:, :3, :3], T[:, :3, 3]
-    fin = np.isfinite(T).all(axis=(1, 2))
+    fin = np.asarray(np.isfinite(T).all(axis=(1, 2)), dtype=bool)
     dt = np.diff(t).astype(np.float64) * 1e-9
     pair_ok = fin[1:] & fin[:-1] & (dt > 0) & (dt <= max_dt_s)
     # Gyro over each interval (body frame of the earlier frame; the difference is second order).
@@ -279,7 +279,7 @@ def _lts_fit(A: FloatArray, y: FloatArray, h: int, starts: list[NDArray[np.bool_
         if cost < best_cost:
             best, best_cost = coef, cost
     assert best is not None
-    return best
+    return np.asarray(best, np.float64)
 
 
 def robust_track_fit(
@@ -311,7 +311,7 @@ def robust_track_fit(
     n = len(t)
     out = np.full(n, np.nan)
     acc = np.full((n, 3), np.nan)
-    fin = np.isfinite(p).all(1)
+    fin = np.asarray(np.isfinite(p).all(1), dtype=bool)
     ts = (t - (t[0] if n else 0)).astype(np.float64) * 1e-9
     lo_idx = np.searchsorted(ts, ts - half_window_s, "left")
     hi_idx = np.searchsorted(ts, ts + half_window_s, "right")

@@ -22,7 +22,7 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, cast, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,6 +35,9 @@ from .evidence_set import EvidenceSet, compute_evidence
 from .probability_queue import probability_stretches
 from .rules import RuleConfig
 from .store import ReviewStore, ScoreDetail
+
+if TYPE_CHECKING:
+    from inspector.tracking.inputs import ImuSeries
 
 log = logging.getLogger(__name__)
 
@@ -95,7 +98,10 @@ class PredictionBatch:
         """Row ``k`` as stored in ``frame_scores`` (NaN becomes None)."""
 
         def four(a: NDArray) -> tuple[float, float, float, float] | None:
-            return tuple(float(v) for v in a) if np.isfinite(a).all() else None
+            if not np.isfinite(a).all():
+                return None
+            v0, v1, v2, v3 = (float(v) for v in a)
+            return v0, v1, v2, v3
 
         s = float(self.score[k])
         return ScoreDetail(
@@ -438,9 +444,9 @@ def _evidence(
             if xyz is not None and f in pos:
                 pred_all[pos[f]] = xyz
     imu_of = getattr(source, "imu", None)
-    imu = imu_of() if callable(imu_of) else None
+    imu = cast("ImuSeries | None", imu_of() if callable(imu_of) else None)
     head_of = getattr(source, "imu_headset", None)
-    imu_head = head_of() if callable(head_of) else None
+    imu_head = cast("ImuSeries | None", head_of() if callable(head_of) else None)
     rig = getattr(source, "rig", None)
     ev = compute_evidence(
         arrays.frame_index,
