@@ -64,15 +64,22 @@ def shared_capture(tmp_path_factory: pytest.TempPathFactory, shared_capture_conf
 
 
 @pytest.fixture(scope="session")
-def browser() -> Iterator:
-    """One headless Chromium (Playwright ``Browser``) for the session."""
+def playwright() -> Iterator:
+    """The session's one Playwright (its sync API allows one per thread): every browser fixture
+    launches from it."""
     api = pytest.importorskip("playwright.sync_api")
     if not CHROMIUM.exists():  # pragma: no cover - CI installs it
         pytest.skip("Debian's chromium is not installed")
     with api.sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield b
-        b.close()
+        yield pw
+
+
+@pytest.fixture(scope="session")
+def browser(playwright) -> Iterator:
+    """One headless Chromium (Playwright ``Browser``) for the session."""
+    b = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    yield b
+    b.close()
 
 
 #: ``python -c`` code running ``inspector`` with Python's Ctrl-C handler, also when pytest itself

@@ -134,7 +134,9 @@ def test_the_committed_1_0_sample_still_reads() -> None:
     sample = Path(__file__).resolve().parents[2] / "recordings" / "sample.mcap"
     with open(sample, "rb") as fh:
         meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
-    assert meta["hmd_inspector"]["format_version"] == "1.0"  # the bare form of older writers
+    # Rewritten by this writer (a JSON string); the bare form of older writers is read by
+    # test_format_version_reads_as_string_or_bare_number above.
+    assert meta["hmd_inspector"]["format_version"] in ('"1.0"', "1.0")
     with SequenceReader(sample) as r:
         assert r.format_version == "1.0" and r.rig.models == ("kannala_brandt", "kannala_brandt")
         assert r.num_frames == 60

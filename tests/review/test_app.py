@@ -56,13 +56,15 @@ def app(db: Path):
     a.stop()
 
 
-def _scene_pixels(page, rgb: tuple[int, int, int], tries: int = 20) -> int:
-    """Pixels of colour ``rgb`` (within 40 per channel) in the 3D canvas left of the panel."""
+def _scene_pixels(page, rgb: tuple[int, int, int], timeout_s: float = 60.0) -> int:
+    """Pixels of colour ``rgb`` (within 40 per channel) in the 3D canvas left of the panel, once
+    more than 50 show or ``timeout_s`` has passed (a loaded machine renders slowly)."""
     import cv2
     import numpy as np
 
     count = 0
-    for _ in range(tries):  # the scene arrives over the websocket a moment after the panel
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:  # the scene arrives over the websocket after the panel
         png = np.frombuffer(
             page.screenshot(clip={"x": 0, "y": 150, "width": 900, "height": 800}), np.uint8
         )

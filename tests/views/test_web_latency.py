@@ -26,15 +26,12 @@ _TIMEOUT_S = 240.0
 
 
 @pytest.fixture(scope="module")
-def webgl_browser() -> Iterator:
-    """Headless Chromium with software WebGL (the shared ``browser`` fixture has none)."""
-    api = pytest.importorskip("playwright.sync_api")
-    if not CHROMIUM.exists():  # pragma: no cover - CI installs it
-        pytest.skip("Debian's chromium is not installed")
-    with api.sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=str(CHROMIUM), args=WEBGL_ARGS)
-        yield b
-        b.close()
+def webgl_browser(playwright) -> Iterator:
+    """Headless Chromium with software WebGL (the shared ``browser`` fixture has none), from the
+    session's one Playwright."""
+    b = playwright.chromium.launch(executable_path=str(CHROMIUM), args=WEBGL_ARGS)
+    yield b
+    b.close()
 
 
 @pytest.mark.slow
