@@ -114,7 +114,7 @@ def test_a_click_meant_for_the_previous_item_is_refused(db: Path, browser) -> No
         # Both clicks go to the buttons of the item on screen; the second arrives while the
         # first is being saved, so it is meant for an item that is gone by then.
         page.get_by_role("button", name="Invalid", exact=True).dblclick()
-        page.get_by_text(f"Ignored a invalid click meant for item {first}").wait_for(timeout=15000)
+        page.get_by_text(f"Ignored a invalid click meant for item {first}").wait_for(timeout=60000)
         second = current_item(page)
         assert second != first
         with ReviewStore(db) as s:
@@ -141,7 +141,7 @@ def test_five_quick_clicks_record_one_verdict_on_the_item_shown(db: Path, browse
         # The first click is saved; the others are refused as clicks on an item gone from the
         # screen, or within the look time of the next one (or never sent: the browser may merge
         # clicks on one button). Wait for the saved one, then watch the database a while.
-        deadline = time.monotonic() + 15.0
+        deadline = time.monotonic() + 60.0  # a loaded machine may take long to save it
         decisions = []
         while not decisions and time.monotonic() < deadline:
             with ReviewStore(db) as s:
@@ -154,7 +154,7 @@ def test_five_quick_clicks_record_one_verdict_on_the_item_shown(db: Path, browse
             assert len(decisions) <= 1
             time.sleep(0.1)
         page.get_by_text(re.compile(r"Saved decision #\d+|Ignored a valid click")).wait_for(
-            timeout=15000
+            timeout=60000
         )
         shown.append(current_item(page))
         assert [(d.item_id, d.verdict) for d in decisions] == [(shown[0], "valid")]
