@@ -8,6 +8,7 @@ import shutil
 import signal
 import sqlite3
 import threading
+import time
 from pathlib import Path
 
 import psutil
@@ -66,6 +67,20 @@ class ActorKiller(threading.Thread):
                     return
 
 
+def _gone(pid: int, timeout_s: float = 30.0) -> bool:
+    """The killed process has ended: no such pid, or a zombie its parent has not reaped yet
+    (a condition with a deadline, not a fixed wait)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if psutil.Process(pid).status() == psutil.STATUS_ZOMBIE:
+                return True
+        except psutil.NoSuchProcess:
+            return True
+        time.sleep(0.1)
+    return False
+
+
 def test_score_on_ray_equals_the_local_command_with_an_actor_killed_mid_run(
     ray_instance, labelled: list[Path], ckpt: Path, tmp_path: Path, capsys
 ) -> None:
@@ -81,7 +96,7 @@ def test_score_on_ray_equals_the_local_command_with_an_actor_killed_mid_run(
         killer.stop.set()
         killer.join()
     out = capsys.readouterr().out
-    assert killer.killed is not None and not psutil.pid_exists(killer.killed)
+    assert killer.killed is not None and _gone(killer.killed)
     assert killer.scored_at_kill < 2 * FRAMES  # killed mid-run
     want, got = review_tables(local), review_tables(db)
     assert len(got["frame_scores"]) == 2 * FRAMES  # every kept frame, once
