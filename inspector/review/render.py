@@ -25,8 +25,13 @@ from inspector.views.overlays import (
     cube_edge_indices,
     hand_cube_overlay,
 )
-from inspector.views.safe_text import escape
-from inspector.views.style import ERROR_COLOR, GT_STYLE, prediction_style
+from inspector.views.style import (
+    ERROR_COLOR,
+    GT_STYLE,
+    LegendRow,
+    legend_markdown,
+    prediction_style,
+)
 
 if TYPE_CHECKING:
     from .store import Item, ReviewStore
@@ -166,7 +171,7 @@ def draw_overlays(
     return out
 
 
-def legend_markdown(
+def frame_legend(
     *,
     orientation_source: str,
     score: float | None,
@@ -179,13 +184,17 @@ def legend_markdown(
         orientation_source: ``"predicted"``, ``"ground truth"`` or ``""`` (no predicted cube).
         score: the top detection's class probability, or None when not stored.
         has_box: (cam0, cam1) whether a predicted box is stored for that camera.
-        model: the model's name (from the database: escaped here).
+        model: the model's name (from the database: the legend escapes it).
+
+    Returns:
+        Markdown (:func:`inspector.views.style.legend_markdown`'s table and this frame's notes).
     """
-    lines = [
-        f"**ground truth** `{_hex(GT)}` green: cube, box, tip (dot)",
-        f"**prediction** ({escape(model)}) `{_hex(PRED)}` orange: cube, box, tip (cross)",
-        f"**3D error** `{_hex(ERR)}` red: GT tip to predicted tip (their distance is the "
-        "item's 3D error)",
+    rows = [
+        LegendRow("ground truth", GT, "cube, box, tip (dot)"),
+        LegendRow(f"prediction ({model})", PRED, "cube, box, tip (cross)"),
+        LegendRow(
+            "3D error", ERR, "GT tip to predicted tip (their distance is the item's 3D error)"
+        ),
     ]
     notes = []
     if orientation_source == "ground truth":
@@ -201,11 +210,7 @@ def legend_markdown(
         notes += [f"no predicted box for cam{c}" for c, ok in enumerate(has_box) if not ok]
     if score is not None:
         notes.append(f"detection score {score:.2f}")
-    return "\n\n".join(lines + ([" · ".join(notes)] if notes else []))
-
-
-def _hex(color: Sequence[int]) -> str:
-    return "#{:02x}{:02x}{:02x}".format(*color)
+    return legend_markdown(rows, notes=notes)
 
 
 def crop_box(
@@ -322,7 +327,7 @@ def frame_overlays(
         for c in (0, 1)
     ]
     _T, source = pred_T_cam0_tip(pred, q, label)
-    legend = legend_markdown(
+    legend = frame_legend(
         orientation_source=source,
         score=None if detail is None else detail.score,
         has_box=[b is not None for b in boxes],

@@ -64,6 +64,7 @@ from .style import (
     ERROR_COLOR,
     GT_STYLE,
     LayerStyle,
+    layer_legend_rows,
     legend_markdown,
     prediction_style,
 )
@@ -263,7 +264,8 @@ class SequenceLogger:
         rec.log(
             "info/legend",
             rr.TextDocument(
-                legend_markdown([GT_STYLE, *self.styles]), media_type=rr.MediaType.MARKDOWN
+                legend_markdown(layer_legend_rows([GT_STYLE, *self.styles])),
+                media_type=rr.MediaType.MARKDOWN,
             ),
             static=True,
         )

@@ -7,7 +7,10 @@ tones. Colours are RGB ``uint8`` triples.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+
+from inspector.views.safe_text import escape_cell
 
 __all__ = [
     "ANCHOR_COLOR",
@@ -15,6 +18,8 @@ __all__ = [
     "ERROR_COLOR",
     "GT_STYLE",
     "LayerStyle",
+    "LegendRow",
+    "layer_legend_rows",
     "legend_markdown",
     "prediction_style",
     "safe_key",
@@ -73,16 +78,61 @@ def prediction_style(index: int, name: str) -> LayerStyle:
     return LayerStyle(f"pred_{safe_key(name)}", f"prediction: {name}", color, 10 + index)
 
 
-def _hex(color: RGB) -> str:
+def _hex(color: Sequence[int]) -> str:
     return "#{:02x}{:02x}{:02x}".format(*color)
 
 
-def legend_markdown(styles: list[LayerStyle]) -> str:
-    """A Markdown table naming each layer and its colour (the legend of the text panel)."""
-    rows = ["| layer | colour |", "|---|---|"]
-    for s in styles:
-        rows.append(f"| {s.label} | `{_hex(s.color)}` rgb{s.color} |")
-    rows.append(f"| top-k candidates (debug) | `{_hex(CANDIDATE_COLOR)}` |")
-    rows.append(f"| matched default boxes (debug) | `{_hex(ANCHOR_COLOR)}` |")
-    rows.append(f"| 3D error vector | `{_hex(ERROR_COLOR)}` |")
-    return "\n".join(rows)
+@dataclass(frozen=True)
+class LegendRow:
+    """One row of a legend.
+
+    Attributes:
+        label: the layer's name; may hold text from a file or a database (a model's name): the
+            legend escapes it.
+        color: RGB, 0-255.
+        drawn: what the layer draws, our own Markdown ("" leaves the cell empty).
+    """
+
+    label: str
+    color: Sequence[int]
+    drawn: str = ""
+
+
+def layer_legend_rows(styles: Sequence[LayerStyle], *, debug: bool = True) -> list[LegendRow]:
+    """The legend rows of the views' layers: each style, then (``debug``) the debugging layer."""
+    rows = [LegendRow(s.label, s.color) for s in styles]
+    if debug:
+        rows += [
+            LegendRow("top-k candidates (debug)", CANDIDATE_COLOR, "boxes before NMS"),
+            LegendRow("matched default boxes (debug)", ANCHOR_COLOR, "the training target"),
+            LegendRow("3D error vector", ERROR_COLOR, "ground-truth tip to predicted tip"),
+        ]
+    return rows
+
+
+def legend_markdown(rows: Sequence[LegendRow], *, notes: Sequence[str] = ()) -> str:
+    """The one legend of every view: a Markdown table of layers and colours, then notes.
+
+    The same function writes the Rerun text panel's legend and the review page's legend under
+    the fisheye images, so a colour reads the same everywhere.
+
+    Args:
+        rows: the layers, in order; labels are escaped here (safe in Rerun's and viser's
+            Markdown).
+        notes: our own Markdown lines shown under the table, joined by " · ".
+
+    Returns:
+        Markdown text.
+    """
+    drawn = any(r.drawn for r in rows)
+    head = (
+        ["| layer | colour | drawn |", "|---|---|---|"]
+        if drawn
+        else ["| layer | colour |", "|---|---|"]
+    )
+    body = []
+    for r in rows:
+        cells = [escape_cell(r.label), f"`{_hex(r.color)}`"] + ([r.drawn or "–"] if drawn else [])
+        body.append("| " + " | ".join(cells) + " |")
+    text = "\n".join(head + body)
+    return text + ("\n\n" + " · ".join(notes) if notes else "")

@@ -96,7 +96,7 @@ def test_predicted_orientation_is_used_when_the_variant_has_one() -> None:
         img, 0, label=label, pred_tip_cam0_m=pred, rig=rig, pred_q_cam0_tip_wxyz=q
     )
     assert not np.array_equal(a, b)  # the rotated cube is drawn elsewhere
-    legend = render.legend_markdown(
+    legend = render.frame_legend(
         orientation_source=source, score=0.9, has_box=[True, True], model="m"
     )
     assert "predicted position and orientation" in legend and "score 0.90" in legend
@@ -136,7 +136,7 @@ def test_stored_prediction_is_drawn_on_both_images(tmp_path: Path) -> None:
     assert "ground-truth orientation" in legend and "blob&#45;detector" in legend
     assert "blob-detector" in html.unescape(legend)
     assert "detection score 1.00" in legend and "no predicted box" not in legend
-    no_box = render.legend_markdown(
+    no_box = render.frame_legend(
         orientation_source="", score=None, has_box=[True, False], model="m"
     )
     assert "no predicted box for cam1" in no_box and "orientation" not in no_box
