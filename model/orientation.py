@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
@@ -145,10 +145,17 @@ def _bin_map(probs: list[FloatArray], labels: list[int]) -> float:
 
 
 @dataclass(frozen=True)
-class QuatCoder(FieldComponent):
-    """Quaternion (qx, qy, qz, qw) of R_cam<i>_tip, hemisphere qw >= 0; decoded normalised."""
+class _RegressedOrientation(FieldComponent):
+    """R_cam<i>_tip regressed per anchor as a vector: what the quaternion and Euler heads share.
+
+    A subclass names its record field (``field``: the target key and the prefix of the decoded
+    field), maps a raw head output to the stored vector (:meth:`canonical`) and a stored vector
+    to a rotation (:meth:`rotation`); only cam0's orientation is lifted and counted as predicted.
+    """
 
     cam: int = 0
+    field: ClassVar[str]
+    what: ClassVar[str]
 
     @property
     def predicts_orientation(self) -> bool:
@@ -156,56 +163,57 @@ class QuatCoder(FieldComponent):
 
     @property
     def title(self) -> str:
-        return f"orientation quaternion in cam{self.cam}"
+        return f"orientation {self.what} in cam{self.cam}"
+
+    def canonical(self, v: Tensor) -> Tensor:
+        """(..., D) raw vector -> the form encoded and decoded (identity by default)."""
+        return v
+
+    def rotation(self, v: FloatArray) -> FloatArray:
+        """(D,) float64 stored vector -> (3, 3) R_cam_tip."""
+        raise NotImplementedError
 
     def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
-        q = targets["q_xyzw"][:, self.cam]
-        return torch.where(q[:, 3:4] < 0, -q, q)
+        return self.canonical(targets[self.field][:, self.cam])
 
     def decode(self, rel: Tensor, anchors: Tensor) -> dict[str, Tensor]:
-        q = rel / rel.norm(dim=-1, keepdim=True).clamp(min=1e-8)
-        return {f"q_xyzw{self.cam}": torch.where(q[..., 3:4] < 0, -q, q)}
+        return {f"{self.field}{self.cam}": self.canonical(rel)}
 
     def lift(self, fields: Mapping[str, FloatArray], ctx: LiftContext, state: LiftState) -> None:
         if self.cam == 0:
-            state.R_cam0_tip = R_from_q_xyzw(np.asarray(fields["q_xyzw0"], np.float64))
+            state.R_cam0_tip = self.rotation(np.asarray(fields[f"{self.field}0"], np.float64))
 
     def record_fields(
         self, fields: Mapping[str, FloatArray], lifted: Lifted, scale: float
     ) -> dict[str, Any]:
-        name = f"q_xyzw{self.cam}"
+        name = f"{self.field}{self.cam}"
         return {name: np.asarray(fields[name], np.float64).tolist()}
 
 
 @dataclass(frozen=True)
-class EulerCoder(FieldComponent):
+class QuatCoder(_RegressedOrientation):
+    """Quaternion (qx, qy, qz, qw) of R_cam<i>_tip, hemisphere qw >= 0; decoded normalised."""
+
+    field: ClassVar[str] = "q_xyzw"
+    what: ClassVar[str] = "quaternion"
+
+    def canonical(self, v: Tensor) -> Tensor:
+        q = v / v.norm(dim=-1, keepdim=True).clamp(min=1e-8)
+        return torch.where(q[..., 3:4] < 0, -q, q)
+
+    def rotation(self, v: FloatArray) -> FloatArray:
+        return R_from_q_xyzw(v)
+
+
+@dataclass(frozen=True)
+class EulerCoder(_RegressedOrientation):
     """(yaw, pitch, roll) radians of R_cam<i>_tip, regressed as is."""
 
-    cam: int = 0
+    field: ClassVar[str] = "ypr"
+    what: ClassVar[str] = "(yaw, pitch, roll)"
 
-    @property
-    def predicts_orientation(self) -> bool:
-        return self.cam == 0
-
-    @property
-    def title(self) -> str:
-        return f"orientation (yaw, pitch, roll) in cam{self.cam}"
-
-    def encode(self, targets: dict[str, Tensor], anchors: Tensor) -> Tensor:
-        return targets["ypr"][:, self.cam]
-
-    def decode(self, rel: Tensor, anchors: Tensor) -> dict[str, Tensor]:
-        return {f"ypr{self.cam}": rel}
-
-    def lift(self, fields: Mapping[str, FloatArray], ctx: LiftContext, state: LiftState) -> None:
-        if self.cam == 0:
-            state.R_cam0_tip = _R_from_ypr(np.asarray(fields["ypr0"], np.float64))
-
-    def record_fields(
-        self, fields: Mapping[str, FloatArray], lifted: Lifted, scale: float
-    ) -> dict[str, Any]:
-        name = f"ypr{self.cam}"
-        return {name: np.asarray(fields[name], np.float64).tolist()}
+    def rotation(self, v: FloatArray) -> FloatArray:
+        return _R_from_ypr(v)
 
 
 @dataclass(frozen=True)
