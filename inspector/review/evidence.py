@@ -29,6 +29,7 @@ further evidence, stored with these.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -230,13 +231,7 @@ def imu_orientation_deg(
     fin = np.isfinite(T).all(axis=(1, 2)) & covered
     A = np.einsum("nij,nkj->nik", T[:, :3, :3], R_f)  # R_k R_imu_k^T
     ts = (t - t[0]).astype(np.float64) * 1e-9
-    lo = np.searchsorted(ts, ts - half_window_s, "left")
-    hi = np.searchsorted(ts, ts + half_window_s, "right")
-    for k in range(n):
-        if not fin[k]:
-            continue
-        idx = np.arange(lo[k], hi[k])
-        idx = idx[(idx != k) & fin[idx]]
+    for k, idx in _neighbours(ts, fin, half_window_s):
         if len(idx) < 4:
             continue
         tr = np.einsum("ij,nij->n", A[k], A[idx])  # trace(A_k^T A_j)
@@ -282,6 +277,41 @@ def _lts_fit(A: FloatArray, y: FloatArray, h: int, starts: list[NDArray[np.bool_
     return np.asarray(best, np.float64)
 
 
+def _neighbours(
+    ts: FloatArray, fin: NDArray[np.bool_], half_window_s: float
+) -> Iterator[tuple[int, NDArray[np.intp]]]:
+    """For each frame k with a value (``fin``), the other frames with one within the window.
+
+    Args:
+        ts: (N,) float64 seconds, increasing.
+        fin: (N,) bool, the frames with a value.
+        half_window_s: seconds on each side of ``ts[k]``.
+
+    Yields:
+        (k, idx): idx (M,) increasing indices, k left out.
+    """
+    lo = np.searchsorted(ts, ts - half_window_s, "left")
+    hi = np.searchsorted(ts, ts + half_window_s, "right")
+    for k in np.flatnonzero(fin):
+        idx = np.arange(lo[k], hi[k])
+        yield int(k), idx[(idx != k) & fin[idx]]
+
+
+def _local_poly_lts(
+    ts: FloatArray, y: FloatArray, k: int, idx: NDArray[np.intp], degree: int, h: int
+) -> FloatArray:
+    """(degree + 1, D) coefficients of a polynomial in ``t - ts[k]`` fitted to ``y[idx]`` by
+    :func:`_lts_fit` (the best ``h`` of them), started from the left half, the right half, all
+    of them and the two outer thirds; coef[0] is the fit's value at ``ts[k]``."""
+    x = ts[idx] - ts[k]
+    A = np.stack([x**j for j in range(degree + 1)], axis=1)
+    m = len(idx)
+    third = m // 3
+    pos = np.arange(m)
+    starts = [idx < k, idx > k, np.ones(m, bool), (pos < third) | (pos >= m - third)]
+    return _lts_fit(A, y[idx], h, starts)
+
+
 def robust_track_fit(
     timestamps_ns: ArrayLike,
     T_vicon_tip: ArrayLike,
@@ -313,28 +343,11 @@ def robust_track_fit(
     acc = np.full((n, 3), np.nan)
     fin = np.asarray(np.isfinite(p).all(1), dtype=bool)
     ts = (t - (t[0] if n else 0)).astype(np.float64) * 1e-9
-    lo_idx = np.searchsorted(ts, ts - half_window_s, "left")
-    hi_idx = np.searchsorted(ts, ts + half_window_s, "right")
-    for k in range(n):
-        if not fin[k]:
+    for k, idx in _neighbours(ts, fin, half_window_s):
+        if len(idx) < degree + 4 or (idx < k).sum() < 3 or (idx > k).sum() < 3:
             continue
-        idx = np.arange(lo_idx[k], hi_idx[k])
-        idx = idx[(idx != k) & fin[idx]]
-        m = len(idx)
-        if m < degree + 4 or (idx < k).sum() < 3 or (idx > k).sum() < 3:
-            continue
-        x = ts[idx] - ts[k]
-        A = np.stack([x**j for j in range(degree + 1)], axis=1)
-        y = p[idx]
-        third = m // 3
-        pos = np.arange(m)
-        starts = [
-            idx < k,
-            idx > k,
-            np.ones(m, bool),
-            (pos < third) | (pos >= m - third),
-        ]
-        coef = _lts_fit(A, y, max(int(np.ceil(keep * m)), degree + 2), starts)
+        h = max(int(np.ceil(keep * len(idx))), degree + 2)
+        coef = _local_poly_lts(ts, p, k, idx, degree, h)
         out[k] = float(np.linalg.norm(p[k] - coef[0])) * 1000.0
         acc[k] = 2.0 * coef[2]
     return TrackFit(out, acc)
@@ -482,21 +495,9 @@ def imu_position_mm(
     ts = (t - ti[0]).astype(np.float64) * 1e-9
     Df = np.stack([np.interp(ts, ts_i, D[:, c]) for c in range(3)], axis=1)
     P = T[:, :3, 3] - Df
-    lo = np.searchsorted(ts, ts - half_window_s, "left")
-    hi = np.searchsorted(ts, ts + half_window_s, "right")
-    for k in range(n):
-        if not fin[k]:
+    for k, idx in _neighbours(ts, fin, half_window_s):
+        if len(idx) < 8 or (idx < k).sum() < 2 or (idx > k).sum() < 2:
             continue
-        idx = np.arange(lo[k], hi[k])
-        idx = idx[(idx != k) & fin[idx]]
-        m = len(idx)
-        if m < 8 or (idx < k).sum() < 2 or (idx > k).sum() < 2:
-            continue
-        x = ts[idx] - ts[k]
-        Am = np.stack([np.ones_like(x), x, x * x], axis=1)
-        third = m // 3
-        pos = np.arange(m)
-        starts = [idx < k, idx > k, np.ones(m, bool), (pos < third) | (pos >= m - third)]
-        coef = _lts_fit(Am, P[idx], max(int(np.ceil(keep * m)), 4), starts)
+        coef = _local_poly_lts(ts, P, k, idx, 2, max(int(np.ceil(keep * len(idx))), 4))
         out[k] = float(np.linalg.norm(P[k] - coef[0])) * 1000.0
     return out
