@@ -19,12 +19,13 @@ from numpy.typing import NDArray
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import R_from_q_wxyz, se3_apply
 from inspector.recording.records import FrameLabel
+from inspector.views.draw import draw_overlay, draw_segment
 from inspector.views.overlays import (
     HAND_CUBE_CORNERS_TIP,
-    box_strip,
     cube_edge_indices,
     hand_cube_overlay,
 )
+from inspector.views.scene import Overlay2D
 from inspector.views.style import (
     ERROR_COLOR,
     GT_STYLE,
@@ -37,7 +38,8 @@ if TYPE_CHECKING:
     from .store import Item, ReviewStore
 
 GT = GT_STYLE.color
-PRED = prediction_style(0, "model").color
+PRED_STYLE = prediction_style(0, "model")
+PRED = PRED_STYLE.color
 ERR = ERROR_COLOR
 
 
@@ -47,10 +49,6 @@ def _bgr_safe(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
     if img.ndim == 2:
         return np.repeat(img[:, :, None], 3, axis=2).copy()
     return np.ascontiguousarray(img[:, :, :3]).copy()
-
-
-def _pts(a: NDArray) -> NDArray[np.int32]:
-    return np.round(np.asarray(a, dtype=np.float64)).astype(np.int32).reshape(-1, 1, 2)
 
 
 def pred_T_cam0_tip(
@@ -124,31 +122,25 @@ def draw_overlays(
     """
     out = _bgr_safe(image)
     camera = None if rig is None else (rig.cam0 if cam == 0 else rig.cam1)
-    gt_uv = None
+    gt = pred = None
     if label is not None:
         c = label.cam(cam)
+        cube = gt_uv = None
         if camera is not None and rig is not None:
-            cube = hand_cube_overlay(
-                camera, label.T_cam_tip(cam, rig.T_cam1_cam0), corners_tip=corners_tip
-            )
-            for strip in cube.strips:
-                cv2.polylines(out, [_pts(strip)], False, GT, thickness, cv2.LINE_AA)
-        if c is not None:
-            if c.box_xyxy is not None:
-                cv2.polylines(out, [_pts(box_strip(c.box_xyxy))], True, GT, thickness, cv2.LINE_AA)
-            if c.tip_in_image and c.has_tip:
-                gt_uv = c.tip_uv
+            T_cam_tip = label.T_cam_tip(cam, rig.T_cam1_cam0)
+            cube = hand_cube_overlay(camera, T_cam_tip, corners_tip=corners_tip)
+        if c is not None and c.tip_in_image and c.has_tip:
+            gt_uv = np.asarray(c.tip_uv, np.float64)
         if gt_uv is None and camera is not None and rig is not None:
             uv, ok = camera.project(label.T_cam_tip(cam, rig.T_cam1_cam0)[:3, 3][None])
             gt_uv = uv[0] if ok[0] else None
+        box = None if c is None or c.box_xyxy is None else np.asarray(c.box_xyxy, np.float64)
+        gt = Overlay2D(GT_STYLE, cube=cube, box_xyxy=box, tip_uv=gt_uv)
+    cube = pred_uv = None
     T_pred, _ = pred_T_cam0_tip(pred_tip_cam0_m, pred_q_cam0_tip_wxyz, label)
     if T_pred is not None and camera is not None and rig is not None:
         T_pred_cam = T_pred if cam == 0 else rig.T_cam1_cam0 @ T_pred
-        for strip in hand_cube_overlay(camera, T_pred_cam, corners_tip=corners_tip).strips:
-            cv2.polylines(out, [_pts(strip)], False, PRED, thickness, cv2.LINE_AA)
-    if pred_box_xyxy is not None and np.isfinite(np.asarray(pred_box_xyxy, float)).all():
-        cv2.polylines(out, [_pts(box_strip(pred_box_xyxy))], True, PRED, thickness, cv2.LINE_AA)
-    pred_uv = None
+        cube = hand_cube_overlay(camera, T_pred_cam, corners_tip=corners_tip)
     if (
         pred_tip_cam0_m is not None
         and camera is not None
@@ -160,14 +152,20 @@ def draw_overlays(
             p = se3_apply(rig.T_cam1_cam0, p[None])[0]
         uv, ok = camera.project(p[None])
         pred_uv = uv[0] if ok[0] else None
-    if gt_uv is not None and pred_uv is not None:
-        cv2.line(
-            out, tuple(_pts(gt_uv)[0, 0]), tuple(_pts(pred_uv)[0, 0]), ERR, thickness, cv2.LINE_AA
-        )
-    if gt_uv is not None:
-        cv2.circle(out, tuple(_pts(gt_uv)[0, 0]), 4, GT, -1, cv2.LINE_AA)
-    if pred_uv is not None:
-        cv2.drawMarker(out, tuple(_pts(pred_uv)[0, 0]), PRED, cv2.MARKER_CROSS, 10, 2)
+    box = None
+    if pred_box_xyxy is not None and np.isfinite(np.asarray(pred_box_xyxy, float)).all():
+        box = np.asarray(pred_box_xyxy, np.float64)
+    if cube is not None or box is not None or pred_uv is not None:
+        pred = Overlay2D(PRED_STYLE, cube=cube, box_xyxy=box, tip_uv=pred_uv)
+    lines = {"thickness": thickness, "caption": False, "tip": False}
+    for ov in (gt, pred):
+        if ov is not None:
+            draw_overlay(out, ov, **lines)
+    if gt is not None and pred is not None and gt.tip_uv is not None and pred.tip_uv is not None:
+        draw_segment(out, gt.tip_uv, pred.tip_uv, ERR, thickness)
+    for ov, marker in ((gt, "dot"), (pred, "cross")):
+        if ov is not None:
+            draw_overlay(out, ov, cube=False, box=False, tip_marker=marker)
     return out
 
 
