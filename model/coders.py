@@ -303,6 +303,15 @@ class FieldCoder:
             out.update(c.decode(rel[..., s], anchors))
         return out
 
+    def decode_votes(self, rel: Tensor, anchors: Tensor) -> dict[str, Tensor]:
+        """:meth:`decode` of the components that have vote fields only (box voting decodes
+        every candidate: the orientation heads' bins need not be)."""
+        out: dict[str, Tensor] = {}
+        for c, s in zip(self.components, self.slices, strict=True):
+            if c.vote_fields:
+                out.update(c.decode(rel[..., s], anchors))
+        return out
+
     def field_loss(self, pred: Tensor, target: Tensor, known: Tensor) -> Tensor:
         """Summed L_fields of (M, k) predictions: each component's own loss on its slice."""
         total = pred.new_zeros(())

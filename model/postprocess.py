@@ -130,7 +130,7 @@ class PostProcessor:
         names = self.field_coder.vote_fields()
         if not names:
             return
-        cand = self.field_coder.decode(rel, anchors)
+        cand = self.field_coder.decode_votes(rel, anchors)
         w = (box_iou(boxes[kept], boxes) >= self.vote_iou).to(scores.dtype) * scores[None]
         w = w / w.sum(dim=1, keepdim=True).clamp(min=1e-12)
         for name in names:

@@ -126,3 +126,19 @@ def test_box_iou_and_nms_on_hand_built_boxes():
     keep = nms(a, torch.tensor([0.9, 0.8, 0.7]), 0.4)
     assert keep.tolist() == [0, 1, 2]
     torch.testing.assert_close(cxcywh_to_xyxy(xyxy_to_cxcywh(a)), a)
+
+
+def test_box_voting_decodes_only_the_voting_components():
+    from model.variants import build
+
+    from .conftest import tiny_config
+
+    coder = build(tiny_config("stereo-tri-raybinned")).field_coder
+    g = torch.Generator().manual_seed(0)
+    rel = torch.randn(7, coder.num_fields, generator=g)
+    anchors = torch.tensor([[40.0, 30.0, 12.0, 10.0]]).repeat(7, 1)
+    full, votes = coder.decode(rel, anchors), coder.decode_votes(rel, anchors)
+    assert set(coder.vote_fields()) <= set(votes) < set(full)
+    assert not any(name.startswith("ypr") for name in votes)  # the orientation bins are skipped
+    for name, value in votes.items():
+        torch.testing.assert_close(value, full[name])
