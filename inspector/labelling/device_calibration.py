@@ -236,34 +236,64 @@ def _read_aria_jsonl(path: Path, *, at_us: int | None) -> list[DeviceCamera]:
     return _aria_cameras(path, line_no, rec)
 
 
+@dataclass(frozen=True)
+class _CameraKeys:
+    """Where a calibration layout keeps a FISHEYE624 camera's entries."""
+
+    model: str
+    params: str
+    width: str
+    height: str
+    T_device_camera: str
+
+
+_QUEST_KEYS = _CameraKeys(
+    "projectionModelType", "projectionParams", "imageWidth", "imageHeight", "T_Device_Camera"
+)
+_CLIP_KEYS = _CameraKeys(
+    "projection_model_type",
+    "projection_params",
+    "image_width",
+    "image_height",
+    "T_device_from_camera",
+)
+
+
+def _device_camera(
+    c: Any, keys: _CameraKeys, label: str, *, path: Path, where: str
+) -> DeviceCamera:
+    """One FISHEYE624 camera and its ``T_device_camera`` from ``c`` (an entry of ``path`` at
+    ``where``, read with ``keys``); an error names the file and the field."""
+    model = c.get(keys.model) if isinstance(c, Mapping) else None
+    if model not in _FISHEYE624_NAMES:
+        raise InputError(
+            f"camera {label!r}: projection model {model!r}, expected CameraModelType.FISHEYE624",
+            path=path,
+            field=f"{where}{keys.model}",
+        )
+    cam = _camera(
+        label,
+        _need(c, keys.params, path=path, field=where),
+        _need(c, keys.width, path=path, field=where),
+        _need(c, keys.height, path=path, field=where),
+        path=path,
+        field=f"{where}{keys.params}",
+        count=16,
+    )
+    T = pose_from_wxyz_json(
+        _need(c, keys.T_device_camera, path=path, field=where),
+        path=path,
+        field=f"{where}{keys.T_device_camera}",
+    )
+    return DeviceCamera(label, cam, T)
+
+
 def _read_quest(path: Path, items: list[Any]) -> list[DeviceCamera]:
     out = []
     for i, c in enumerate(items):
         where = f"[{i}]."
         label = str(_need(c, "label", path=path, field=where))
-        model = c.get("projectionModelType")
-        if model not in _FISHEYE624_NAMES:
-            raise InputError(
-                f"camera {label!r}: projection model {model!r}, expected "
-                "CameraModelType.FISHEYE624",
-                path=path,
-                field=f"{where}projectionModelType",
-            )
-        cam = _camera(
-            label,
-            _need(c, "projectionParams", path=path, field=where),
-            _need(c, "imageWidth", path=path, field=where),
-            _need(c, "imageHeight", path=path, field=where),
-            path=path,
-            field=f"{where}projectionParams",
-            count=16,
-        )
-        T = pose_from_wxyz_json(
-            _need(c, "T_Device_Camera", path=path, field=where),
-            path=path,
-            field=f"{where}T_Device_Camera",
-        )
-        out.append(DeviceCamera(label, cam, T))
+        out.append(_device_camera(c, _QUEST_KEYS, label, path=path, where=where))
     return out
 
 
@@ -282,36 +312,18 @@ def cameras_from_hot3d_clip(obj: Any, *, path: Path) -> dict[str, tuple[DeviceCa
         cal = _need(entry, "calibration", path=path, field=f"{stream}.")
         where = f"{stream}.calibration."
         label = str(cal.get("label", stream)) if isinstance(cal, Mapping) else str(stream)
-        model = cal.get("projection_model_type") if isinstance(cal, Mapping) else None
-        if model not in _FISHEYE624_NAMES:
-            if str(model).endswith("LINEAR") or str(stream).startswith("214"):
-                continue  # the RGB stream of Aria clips (or a pinhole): not part of the pair
-            raise InputError(
-                f"camera {label!r}: projection model {model!r}, expected "
-                "CameraModelType.FISHEYE624",
-                path=path,
-                field=f"{where}projection_model_type",
-            )
-        cam = _camera(
-            label,
-            _need(cal, "projection_params", path=path, field=where),
-            _need(cal, "image_width", path=path, field=where),
-            _need(cal, "image_height", path=path, field=where),
-            path=path,
-            field=f"{where}projection_params",
-            count=16,
-        )
-        T_device_camera = pose_from_wxyz_json(
-            _need(cal, "T_device_from_camera", path=path, field=where),
-            path=path,
-            field=f"{where}T_device_from_camera",
-        )
+        model = cal.get(_CLIP_KEYS.model) if isinstance(cal, Mapping) else None
+        if model not in _FISHEYE624_NAMES and (
+            str(model).endswith("LINEAR") or str(stream).startswith("214")
+        ):
+            continue  # the RGB stream of Aria clips (or a pinhole): not part of the pair
+        device_camera = _device_camera(cal, _CLIP_KEYS, label, path=path, where=where)
         T_world_camera = pose_from_wxyz_json(
             _need(entry, "T_world_from_camera", path=path, field=f"{stream}."),
             path=path,
             field=f"{stream}.T_world_from_camera",
         )
-        out[str(stream)] = (DeviceCamera(label, cam, T_device_camera), T_world_camera)
+        out[str(stream)] = (device_camera, T_world_camera)
     return out
 
 
