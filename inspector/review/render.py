@@ -163,9 +163,10 @@ def draw_overlays(
             draw_overlay(out, ov, **lines)
     if gt is not None and pred is not None and gt.tip_uv is not None and pred.tip_uv is not None:
         draw_segment(out, gt.tip_uv, pred.tip_uv, ERR, thickness)
-    for ov, marker in ((gt, "dot"), (pred, "cross")):
-        if ov is not None:
-            draw_overlay(out, ov, cube=False, box=False, tip_marker=marker)
+    if gt is not None:
+        draw_overlay(out, gt, cube=False, box=False, tip_marker="dot")
+    if pred is not None:
+        draw_overlay(out, pred, cube=False, box=False, tip_marker="cross")
     return out
 
 
