@@ -139,6 +139,62 @@ def scale_intrinsics(
     return fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
 
 
+def scaled_grid(cam: Any, width: int, height: int) -> tuple[int, int, float, float, float, float]:
+    """(width, height, fx, fy, cx, cy) of ``cam``'s optics sampled on a new grid."""
+    return (
+        width,
+        height,
+        *scale_intrinsics(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, width, height),
+    )
+
+
+def grid_dict(cam: Any, model: str) -> dict[str, Any]:
+    """The entries every camera's ``to_dict`` starts with: model, size, intrinsics."""
+    return {
+        "model": model,
+        "width": cam.width,
+        "height": cam.height,
+        "fx": cam.fx,
+        "fy": cam.fy,
+        "cx": cam.cx,
+        "cy": cam.cy,
+    }
+
+
+def read_grid(
+    d: Mapping[str, Any], prefix: str, model: str, *, default_model: bool = True
+) -> tuple[int, int, float, float, float, float]:
+    """(width, height, fx, fy, cx, cy) from ``grid_dict``'s entries of ``d``.
+
+    Args:
+        d: a camera description.
+        prefix: prepended to field names in errors (``"cam1."``).
+        model: the model ``d`` must name.
+        default_model: whether a description without ``model`` is taken as this model.
+
+    Raises:
+        CameraModelError: naming the field (``"cam1.model"``, ``"cam1.fx"``...).
+    """
+    if not isinstance(d, Mapping):
+        raise CameraModelError(f"expected a mapping, got {type(d).__name__}", field=prefix or None)
+    named = d.get("model", model if default_model else None)
+    if named != model:
+        got = d.get("model")
+        raise CameraModelError(f"expected {model!r}, got {got!r}", field=f"{prefix}model")
+    width = get_number(d, "width", prefix, int)
+    height = get_number(d, "height", prefix, int)
+    fx, fy, cx, cy = (get_number(d, key, prefix, float) for key in ("fx", "fy", "cx", "cy"))
+    return width, height, fx, fy, cx, cy
+
+
+def describe_grid(cam: Any) -> str:
+    """The start of a camera's one-line description: model, size, intrinsics."""
+    return (
+        f"{cam.model} {cam.width}x{cam.height}, f=({cam.fx:.3f}, {cam.fy:.3f}) px, "
+        f"c=({cam.cx:.3f}, {cam.cy:.3f}) px"
+    )
+
+
 def in_image_bounds(uv: ArrayLike, width: int, height: int) -> BoolArray:
     """(..., 2) pixels to (...,) bool: True within [-0.5, W - 0.5] x [-0.5, H - 0.5]."""
     q = pixels_array(uv)

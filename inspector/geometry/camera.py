@@ -35,15 +35,18 @@ from ._camera_common import (
     FisheyeBase,
     check_common,
     check_theta_max,
+    describe_grid,
     get_number,
     get_numbers,
     getstate,
+    grid_dict,
     in_image_bounds,
     normalise_intrinsics,
     pixel_grid,
     pixels_array,
     points_array,
-    scale_intrinsics,
+    read_grid,
+    scaled_grid,
     setstate,
 )
 
@@ -287,33 +290,16 @@ class FisheyeCamera(FisheyeBase):
 
     def scaled(self, width: int, height: int) -> FisheyeCamera:
         """The same optics sampled on a ``width`` x ``height`` grid (same k and theta_max)."""
-        fx, fy, cx, cy = scale_intrinsics(
-            self.width, self.height, self.fx, self.fy, self.cx, self.cy, width, height
-        )
-        return FisheyeCamera(width, height, fx, fy, cx, cy, self.k, self.theta_max)
+        return FisheyeCamera(*scaled_grid(self, width, height), self.k, self.theta_max)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able description; ``FisheyeCamera.from_dict`` inverts it exactly."""
-        return {
-            "model": self.model,
-            "width": self.width,
-            "height": self.height,
-            "fx": self.fx,
-            "fy": self.fy,
-            "cx": self.cx,
-            "cy": self.cy,
-            "k": list(self.k),
-            "theta_max": self.theta_max,
-        }
+        return {**grid_dict(self, self.model), "k": list(self.k), "theta_max": self.theta_max}
 
     def describe(self) -> str:
         """One line for ``inspector info`` and the views: model, size, intrinsics, coefficients."""
         k = ", ".join(f"{v:.6g}" for v in self.k)
-        return (
-            f"{self.model} {self.width}x{self.height}, f=({self.fx:.3f}, {self.fy:.3f}) px, "
-            f"c=({self.cx:.3f}, {self.cy:.3f}) px, k=[{k}], "
-            f"theta_max {np.degrees(self.theta_max):.1f} deg"
-        )
+        return f"{describe_grid(self)}, k=[{k}], theta_max {np.degrees(self.theta_max):.1f} deg"
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, prefix: str = "") -> FisheyeCamera:
@@ -327,13 +313,7 @@ class FisheyeCamera(FisheyeBase):
             CameraModelError: a field is missing, of the wrong type or out of range; ``field``
                 names it.
         """
-        if isinstance(d, Mapping) and d.get("model", "kannala_brandt") != "kannala_brandt":
-            raise CameraModelError(
-                f"expected 'kannala_brandt', got {d.get('model')!r}", field=f"{prefix}model"
-            )
-        width = get_number(d, "width", prefix, int)
-        height = get_number(d, "height", prefix, int)
-        fx, fy, cx, cy = (get_number(d, key, prefix, float) for key in ("fx", "fy", "cx", "cy"))
+        grid = read_grid(d, prefix, "kannala_brandt")
         k = d.get("k")
         if isinstance(k, list | tuple) and len(k) in (8, 12):
             raise CameraModelError(
@@ -344,7 +324,7 @@ class FisheyeCamera(FisheyeBase):
         k = get_numbers(d, "k", prefix, (4, 6))
         theta_max = get_number(d, "theta_max", prefix, float)
         try:
-            return cls(width, height, fx, fy, cx, cy, k, theta_max)
+            return cls(*grid, k, theta_max)
         except CameraModelError as exc:
             raise CameraModelError(exc.detail, field=f"{prefix}{exc.field}") from None
 
@@ -446,34 +426,17 @@ class PinholeCamera:
 
     def scaled(self, width: int, height: int) -> PinholeCamera:
         """The same view sampled on a ``width`` x ``height`` grid."""
-        fx, fy, cx, cy = scale_intrinsics(
-            self.width, self.height, self.fx, self.fy, self.cx, self.cy, width, height
-        )
-        return PinholeCamera(width, height, fx, fy, cx, cy)
+        return PinholeCamera(*scaled_grid(self, width, height))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able description; ``PinholeCamera.from_dict`` inverts it exactly."""
-        return {
-            "model": "pinhole",
-            "width": self.width,
-            "height": self.height,
-            "fx": self.fx,
-            "fy": self.fy,
-            "cx": self.cx,
-            "cy": self.cy,
-        }
+        return grid_dict(self, "pinhole")
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, prefix: str = "") -> PinholeCamera:
         """Builds a camera from ``to_dict``'s form; CameraModelError names a bad field."""
-        if isinstance(d, Mapping) and d.get("model", "pinhole") != "pinhole":
-            raise CameraModelError(
-                f"expected 'pinhole', got {d.get('model')!r}", field=f"{prefix}model"
-            )
-        width = get_number(d, "width", prefix, int)
-        height = get_number(d, "height", prefix, int)
-        fx, fy, cx, cy = (get_number(d, key, prefix, float) for key in ("fx", "fy", "cx", "cy"))
+        grid = read_grid(d, prefix, "pinhole")
         try:
-            return cls(width, height, fx, fy, cx, cy)
+            return cls(*grid)
         except CameraModelError as exc:
             raise CameraModelError(exc.detail, field=f"{prefix}{exc.field}") from None

@@ -44,12 +44,15 @@ from ._camera_common import (
     CameraModelError,
     FisheyeBase,
     check_common,
+    describe_grid,
     get_number,
     get_numbers,
+    grid_dict,
     normalise_intrinsics,
     pixels_array,
     points_array,
-    scale_intrinsics,
+    read_grid,
+    scaled_grid,
 )
 from .camera import FisheyeCamera
 
@@ -387,23 +390,14 @@ class Fisheye624Camera(FisheyeBase):
 
         Exact for any scale: the distortion acts before the focal lengths.
         """
-        fx, fy, cx, cy = scale_intrinsics(
-            self.width, self.height, self.fx, self.fy, self.cx, self.cy, width, height
-        )
         return Fisheye624Camera(
-            width, height, fx, fy, cx, cy, self.k, self.p, self.s, self.theta_max
+            *scaled_grid(self, width, height), self.k, self.p, self.s, self.theta_max
         )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able description; ``Fisheye624Camera.from_dict`` inverts it exactly."""
         return {
-            "model": self.model,
-            "width": self.width,
-            "height": self.height,
-            "fx": self.fx,
-            "fy": self.fy,
-            "cx": self.cx,
-            "cy": self.cy,
+            **grid_dict(self, self.model),
             "k": list(self.k),
             "p": list(self.p),
             "s": list(self.s),
@@ -417,8 +411,7 @@ class Fisheye624Camera(FisheyeBase):
             return ", ".join(f"{x:.6g}" for x in v)
 
         return (
-            f"{self.model} {self.width}x{self.height}, f=({self.fx:.3f}, {self.fy:.3f}) px, "
-            f"c=({self.cx:.3f}, {self.cy:.3f}) px, k=[{fmt(self.k)}], p=[{fmt(self.p)}], "
+            f"{describe_grid(self)}, k=[{fmt(self.k)}], p=[{fmt(self.p)}], "
             f"s=[{fmt(self.s)}], theta_max {np.degrees(self.theta_max):.1f} deg"
         )
 
@@ -430,17 +423,7 @@ class Fisheye624Camera(FisheyeBase):
             CameraModelError: a field is missing, of the wrong type or out of range; ``field``
                 names it (with ``prefix``, e.g. ``"cam1.p"``).
         """
-        if not isinstance(d, Mapping):
-            raise CameraModelError(
-                f"expected a mapping, got {type(d).__name__}", field=prefix or None
-            )
-        if d.get("model") != cls.model:
-            raise CameraModelError(
-                f"expected {cls.model!r}, got {d.get('model')!r}", field=f"{prefix}model"
-            )
-        width = get_number(d, "width", prefix, int)
-        height = get_number(d, "height", prefix, int)
-        fx, fy, cx, cy = (get_number(d, key, prefix, float) for key in ("fx", "fy", "cx", "cy"))
+        grid = read_grid(d, prefix, cls.model, default_model=False)
         k = get_numbers(d, "k", prefix, (6,))
         p = get_numbers(d, "p", prefix, (2,))
         s = get_numbers(d, "s", prefix, (4,))
@@ -448,6 +431,6 @@ class Fisheye624Camera(FisheyeBase):
             get_number(d, "theta_max", prefix, float) if d.get("theta_max") is not None else None
         )
         try:
-            return cls(width, height, fx, fy, cx, cy, k, p, s, theta_max)
+            return cls(*grid, k, p, s, theta_max)
         except CameraModelError as exc:
             raise CameraModelError(exc.detail, field=f"{prefix}{exc.field}") from None
