@@ -20,6 +20,7 @@ the share over 30 mm, and left out of the means (which say over how many frames 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -46,6 +47,8 @@ from .variants import SSDAFParts
 __all__ = [
     "FAR_MM",
     "IOU_THRESHOLDS",
+    "TipErrors",
+    "detection_table",
     "error_3d_summary",
     "evaluate",
     "evaluate_detections",
@@ -147,16 +150,57 @@ def evaluate_detections(
         "frames_with_box": int(has_gt.sum()),
         "t_c": T_C,
     }
+    res["detection"] = detection_table(has_gt, [d.scores.numpy() for d in dets], per_iou)
+    tp = classify_samples(has_gt, score, iou, t_iou=IOU_THRESHOLDS[0]) == "TP"
+    tp_idx = np.flatnonzero(tp)
+    rigs = input_rigs(frames)
+    errors = TipErrors()
+    tp_fields = []
+    has_3d = xyz_override is not None or parts.has_z
+    for i in tp_idx:
+        rig = rigs[int(frames.seq_index[i])]
+        ctx = LiftContext(rig, max_range_m=max_range_m, depth_mode=depth_mode)
+        lifted = lift_detection(parts, dets[i], 0, ctx)
+        tp_fields.append(detection_fields(dets[i], 0))
+        if xyz_override is not None:
+            xyz = np.asarray(xyz_override[i], np.float64)
+            flag: str | None = _gate_point(xyz, max_range_m)
+        else:
+            xyz, flag = lifted.tip_cam0_xyz, lifted.tip_flag
+        errors.add(frames, int(i), lifted.tip_uv, xyz if has_3d else None, flag, lifted.ypr)
+    fields = errors.tables(frames, true_positives=int(tp.sum()), has_3d=has_3d)
+    for comp in parts.components:
+        fields.update(comp.metrics(tp_fields, frames, tp_idx))
+    res["fields"] = fields
+    return res
+
+
+def detection_table(
+    has_gt: np.ndarray, scores: list[np.ndarray], ious: list[np.ndarray]
+) -> dict[str, Any]:
+    """The detection figures at each of ``IOU_THRESHOLDS``.
+
+    Args:
+        has_gt: (N,) bool, the frame has a labelled cam0 box.
+        scores: per frame, (K_i,) float the detections' scores, best first.
+        ious: per frame, (K_i,) float each detection's IoU with the labelled box (0 without).
+
+    Returns:
+        {"<t>": {"paper_map", "tp", "fp", "tn", "fn", "ap"}}.
+    """
+    n = len(has_gt)
+    top_score = np.array([float(s[0]) if len(s) else 0.0 for s in scores])
+    top_iou = np.array([float(v[0]) if len(v) else 0.0 for v in ious])
+    ds = (
+        np.concatenate([np.full(len(s), i, np.int64) for i, s in enumerate(scores)])
+        if n
+        else np.zeros(0, np.int64)
+    )
+    dsc = np.concatenate([np.asarray(s, np.float64) for s in scores]) if n else np.zeros(0)
+    di = np.concatenate([np.asarray(v, np.float64) for v in ious]) if n else np.zeros(0)
     det: dict[str, Any] = {}
     for t in IOU_THRESHOLDS:
-        o = paper_precision(has_gt, score, iou, t_iou=t)
-        ds = (
-            np.concatenate([np.full(len(d), i, np.int64) for i, d in enumerate(dets)])
-            if n
-            else np.zeros(0, np.int64)
-        )
-        dsc = np.concatenate([d.scores.numpy() for d in dets]) if n else np.zeros(0)
-        di = np.concatenate(per_iou) if n else np.zeros(0)
+        o = paper_precision(has_gt, top_score, top_iou, t_iou=t)
         ap = average_precision(ds, dsc, di, int(has_gt.sum()), t_iou=t)
         det[f"{t:g}"] = {
             "paper_map": o.precision,
@@ -166,74 +210,82 @@ def evaluate_detections(
             "fn": o.fn,
             "ap": ap,
         }
-    res["detection"] = det
-    tp = classify_samples(has_gt, score, iou, t_iou=IOU_THRESHOLDS[0]) == "TP"
-    tp_idx = np.flatnonzero(tp)
-    rigs = input_rigs(frames)
-    s_px = REPORT_WIDTH / frames.input_size[1]
-    uv_err: dict[int, list] = {0: [], 1: []}
-    xyz_err: list[np.ndarray] = []
-    flags: list[str] = []
-    ang_err = []
-    tp_fields = []
-    has_3d = xyz_override is not None or parts.has_z
-    for i in tp_idx:
-        rig = rigs[int(frames.seq_index[i])]
-        ctx = LiftContext(rig, max_range_m=max_range_m, depth_mode=depth_mode)
-        lifted = lift_detection(parts, dets[i], 0, ctx)
-        tp_fields.append(detection_fields(dets[i], 0))
-        for c, uv in lifted.tip_uv.items():
-            uv_err[c].append((uv - frames.tip_uv[i, c]) * s_px)
-        if xyz_override is not None:
-            xyz, flag = np.asarray(xyz_override[i], np.float64), ""
-            flag = _gate_point(xyz, max_range_m)
-        else:
-            xyz, flag = lifted.tip_cam0_xyz, lifted.tip_flag
-        if has_3d and xyz is not None:
-            if flag == "":
-                xyz_err.append(np.asarray(xyz) - frames.T_cam0_tip[i, :3, 3])
+    return det
+
+
+class TipErrors:
+    """The field errors of true positives, collected one frame at a time, and their tables.
+
+    ``add`` takes a TP's predicted fields in pixels of the network input (``frames``'), its 3D
+    tip in cam0 (metres) with the lifting rule's flag, and its yaw / pitch / roll in cam0
+    (rad); ``tables`` gives the ``fields`` figures of the module docstring.
+    """
+
+    def __init__(self) -> None:
+        self.uv: dict[int, list[np.ndarray]] = {0: [], 1: []}
+        self.xyz: list[np.ndarray] = []
+        self.flags: list[str] = []
+        self.ypr: list[np.ndarray] = []
+
+    def add(
+        self,
+        frames: FrameSet,
+        i: int,
+        tip_uv: Mapping[int, np.ndarray],
+        xyz: np.ndarray | None,
+        flag: str | None,
+        ypr: np.ndarray | None,
+    ) -> None:
+        """Frame ``i``'s errors; ``flag`` "" (or None) for a tip that passed the lifting rule."""
+        s_px = REPORT_WIDTH / frames.input_size[1]
+        for c, uv in tip_uv.items():
+            self.uv[c].append((np.asarray(uv, np.float64) - frames.tip_uv[i, c]) * s_px)
+        if xyz is not None:
+            if not flag:
+                self.xyz.append(np.asarray(xyz, np.float64) - frames.T_cam0_tip[i, :3, 3])
             else:
-                flags.append(str(flag))
-        if lifted.ypr is not None:
+                self.flags.append(str(flag))
+        if ypr is not None:
             gt = np.array(ypr_from_R(frames.T_cam0_tip[i, :3, :3]))
-            ang_err.append(wrap_angle(lifted.ypr - gt))
-    fields: dict[str, Any] = {"true_positives": int(tp.sum())}
-    for c in (0, 1):
-        if uv_err[c]:
-            st = error_stats(np.array(uv_err[c]))
-            e = np.array(uv_err[c])
-            fields[f"uv{c}_px"] = {
+            self.ypr.append(wrap_angle(np.asarray(ypr, np.float64) - gt))
+
+    def tables(self, frames: FrameSet, *, true_positives: int, has_3d: bool) -> dict[str, Any]:
+        """The ``fields`` object (``has_3d``: the model gives 3D tips, so the xyz tables are
+        there even when no TP has one)."""
+        fields: dict[str, Any] = {"true_positives": true_positives}
+        for c in (0, 1):
+            if self.uv[c]:
+                e = np.array(self.uv[c])
+                st = error_stats(e)
+                fields[f"uv{c}_px"] = {
+                    "mae": st["mae"],
+                    "rmse": st["rmse"],
+                    "u_mae": st["mae_0"],
+                    "v_mae": st["mae_1"],
+                    "distance_mean": float(np.mean(np.linalg.norm(e, axis=1))),
+                    "n": st["n"],
+                }
+        if has_3d:
+            e = np.array(self.xyz).reshape(-1, 3)
+            st = error_stats(e)
+            fields["xyz_m"] = {
                 "mae": st["mae"],
                 "rmse": st["rmse"],
-                "u_mae": st["mae_0"],
-                "v_mae": st["mae_1"],
-                "distance_mean": float(np.mean(np.linalg.norm(e, axis=1))),
+                "x_mae": st["mae_0"],
+                "y_mae": st["mae_1"],
+                "z_mae": st["mae_2"],
                 "n": st["n"],
             }
-    if has_3d:
-        e = np.array(xyz_err).reshape(-1, 3)
-        st = error_stats(e)
-        fields["xyz_m"] = {
-            "mae": st["mae"],
-            "rmse": st["rmse"],
-            "x_mae": st["mae_0"],
-            "y_mae": st["mae_1"],
-            "z_mae": st["mae_2"],
-            "n": st["n"],
-        }
-        fields["error_3d_m"] = error_3d_summary(np.linalg.norm(e, axis=1), flags)
-    if ang_err:
-        st = error_stats(np.array(ang_err))
-        fields["ypr_rad"] = {
-            "yaw_mae": st["mae_0"],
-            "pitch_mae": st["mae_1"],
-            "roll_mae": st["mae_2"],
-            "n": st["n"],
-        }
-    for comp in parts.components:
-        fields.update(comp.metrics(tp_fields, frames, tp_idx))
-    res["fields"] = fields
-    return res
+            fields["error_3d_m"] = error_3d_summary(np.linalg.norm(e, axis=1), self.flags)
+        if self.ypr:
+            st = error_stats(np.array(self.ypr))
+            fields["ypr_rad"] = {
+                "yaw_mae": st["mae_0"],
+                "pitch_mae": st["mae_1"],
+                "roll_mae": st["mae_2"],
+                "n": st["n"],
+            }
+        return fields
 
 
 def evaluate(
@@ -264,6 +316,14 @@ def _mm(v: Any) -> str:
 def format_tables(res: dict[str, Any]) -> str:
     """The tables as text, in the paper's columns and the project's metric names."""
     lines = [f"{res['model']} on {res['frames']} frames ({res['frames_with_box']} with a box)"]
+    if "predictions" in res:
+        n = len(res["predictions"])
+        tr = res.get("tracker")
+        what = f"{tr['mode']} track of {tr['source_model']}, " if tr else ""
+        lines.append(
+            f"stored predictions ({what}{n} file{'s' if n != 1 else ''}): a prediction on "
+            f"{res['frames_with_prediction']} of {res['frames']} frames"
+        )
     if "users" in res:
         role = f": {res['users_role']}" if res.get("users_role") else ""
         lines.append(f"every figure below covers users {res['users']}{role}")

@@ -33,7 +33,9 @@ __all__ = [
     "held_out_users",
     "prepare_frames",
     "run_evaluation",
+    "run_stored_evaluation",
     "run_training",
+    "select_users",
 ]
 
 log = logging.getLogger(__name__)
@@ -284,31 +286,7 @@ def run_evaluation(
     """
     parts, payload = load_parts(ckpt)
     held = sorted(int(u) for u in (payload.get("extra") or {}).get("test_users") or [])
-    present = sorted({int(u) for u in frames.users})
-    if users is None and held:
-        users = [u for u in held if u in present]
-        if not users:
-            raise InputError(
-                f"none of the checkpoint's held-out users {held} is in --data (users there: "
-                f"{present}); give their recordings, or name users with --users",
-                path=ckpt,
-            )
-        missing = [u for u in held if u not in present]
-        if missing:
-            log.warning("held-out users %s have no frames in --data: not evaluated", missing)
-        role = "held out in training"
-    elif users is None:
-        log.warning("%s names no held-out users: evaluating every user in --data", ckpt)
-        role = "all users in --data (the checkpoint names no held-out users)"
-    else:
-        trained = [u for u in users if held and u not in held]
-        if trained:
-            log.warning("users %s were not held out in training: not a held-out figure", trained)
-        role = "held out in training" if held and not trained else "chosen with --users"
-    if users is not None:
-        frames = frames.subset(np.isin(frames.users, np.asarray(users)))
-        if len(frames) == 0:
-            raise InputError(f"no frames of users {users} in the data (users there: {present})")
+    frames, role = select_users(frames, held, users, source=ckpt, what="checkpoint")
     if triangulate:
         if detect is not None:
             raise InputError("--triangulate runs on this machine only; drop --ray")
@@ -326,6 +304,124 @@ def run_evaluation(
         res["depth_mode"] = depth_mode
     res["checkpoint"] = str(ckpt)
     res["checkpoint_sha256"] = file_sha256(ckpt)
+    res["users"] = sorted({int(u) for u in frames.users})
+    res["users_role"] = role
+    return res
+
+
+def select_users(
+    frames: FrameSet,
+    held: list[int] | None,
+    users: list[int] | None,
+    *,
+    source: str | Path,
+    what: str,
+) -> tuple[FrameSet, str]:
+    """The frames a figure covers, and what their users are.
+
+    Without ``users``, the users the model's training held out (``held``): when none of them is
+    in ``frames`` that is refused, never answered with figures of training users; when the
+    model names none (``held`` empty or None), every user, with a warning.
+
+    Args:
+        source: the checkpoint (or predictions file) named in errors; ``what`` says which.
+
+    Returns:
+        (the frames of those users, the role: "held out in training", "chosen with --users",
+        or "all users in --data (...)").
+
+    Raises:
+        InputError: none of the held-out users (or of ``users``) has frames here.
+    """
+    held = sorted(held or [])
+    present = sorted({int(u) for u in frames.users})
+    if users is None and held:
+        users = [u for u in held if u in present]
+        if not users:
+            raise InputError(
+                f"none of the {what}'s held-out users {held} is in --data (users there: "
+                f"{present}); give their recordings, or name users with --users",
+                path=source,
+            )
+        missing = [u for u in held if u not in present]
+        if missing:
+            log.warning("held-out users %s have no frames in --data: not evaluated", missing)
+        role = "held out in training"
+    elif users is None:
+        log.warning("%s names no held-out users: evaluating every user in --data", source)
+        role = f"all users in --data (the {what} names no held-out users)"
+    else:
+        trained = [u for u in users if held and u not in held]
+        if trained:
+            log.warning("users %s were not held out in training: not a held-out figure", trained)
+        role = "held out in training" if held and not trained else "chosen with --users"
+    if users is not None:
+        frames = frames.subset(np.isin(frames.users, np.asarray(users)))
+        if len(frames) == 0:
+            raise InputError(f"no frames of users {users} in the data (users there: {present})")
+    return frames, role
+
+
+def stored_held_out_users(meta: dict[str, Any]) -> list[int] | None:
+    """The users held out in training the checkpoint a predictions file names (metadata
+    ``prediction.checkpoint``), when that file is at hand with the recorded sha256; else
+    None."""
+    ckpt = meta.get("checkpoint")
+    if not ckpt or not Path(ckpt).is_file():
+        return None
+    if meta.get("checkpoint_sha256") and file_sha256(ckpt) != meta["checkpoint_sha256"]:
+        log.warning("%s is not the checkpoint the predictions were made with (sha256)", ckpt)
+        return None
+    return held_out_users(ckpt)
+
+
+def run_stored_evaluation(
+    pred: list[str | Path], frames: FrameSet, *, users: list[int] | None = None
+) -> dict[str, Any]:
+    """The paper's tables for predictions files (``inspector predict`` / ``inspector track``)
+    on the labelled ``frames`` of their recordings (restricted to ``users``).
+
+    Without ``users``: the users the predictions' checkpoint held out in training, when the
+    checkpoint the files name is at hand (as ``run_evaluation``); otherwise every user, and the
+    result says so (``users_role``).
+
+    Raises:
+        InputError: a file is not a predictions file, the files are of different models or two
+            are for one sequence, a file's sequence is not in ``frames`` (or an evaluated
+            sequence has no file), or no frame of the users is left.
+    """
+    from inspector.recording.pairing import predictions_by_sequence
+
+    from .evaluate_stored import evaluate_stored, stored_frames
+
+    files = predictions_by_sequence(pred, field="--pred", action="evaluate")
+    known = {s.sequence_id for s in frames.sequences}
+    for sid, info in files.items():
+        if sid not in known:
+            raise InputError(
+                f"predictions for sequence {sid}, which is not among the --data recordings "
+                "(or has no labelled frame there): pass its recording too",
+                path=info.path,
+                field="prediction.sequence_id",
+            )
+    first = next(iter(files.values()))
+    meta = first.metadata
+    held = stored_held_out_users(meta)
+    frames, role = select_users(
+        frames, held, users, source=first.path, what="predictions' checkpoint"
+    )
+    res = evaluate_stored(
+        frames,
+        stored_frames(frames, files),
+        title=str(meta.get("title") or first.model or "predictions"),
+    )
+    res["variant"] = meta.get("variant")
+    res["predictions"] = [str(f.path) for f in files.values()]
+    res["checkpoint"] = meta.get("checkpoint")
+    res["checkpoint_sha256"] = meta.get("checkpoint_sha256")
+    tracker = meta.get("tracker")
+    if isinstance(tracker, dict):
+        res["tracker"] = {k: tracker.get(k) for k in ("mode", "motion_model", "source_model")}
     res["users"] = sorted({int(u) for u in frames.users})
     res["users_role"] = role
     return res

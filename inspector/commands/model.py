@@ -126,8 +126,18 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "--ckpt",
             type=Path,
-            default=DEFAULT_CKPT,
+            default=None,
             help="checkpoint (default: the bundled model/weights/ssdaf-stereo3d.pt)",
+        )
+        parser.add_argument(
+            "--pred",
+            nargs="+",
+            type=Path,
+            default=None,
+            metavar="FILE",
+            help="score predictions already made instead of a checkpoint: one file per "
+            "recording of --data (REC.pred-NAME.mcap of inspector predict, REC.track-NAME.mcap "
+            "of inspector track), all of one model",
         )
         _data_args(parser)
         parser.add_argument(
@@ -284,6 +294,9 @@ def _eval(args: argparse.Namespace) -> int:
     from model.evaluate import format_tables
     from model.pipeline import prepare_frames, run_evaluation
 
+    if args.pred is not None:
+        return _eval_stored(args)
+    args.ckpt = args.ckpt or DEFAULT_CKPT
     inputs = [*args.data, args.manifest, args.ckpt]
     check_outputs([args.json], inputs=[*inputs, args.cache])  # before any work
     if args.ray is not None:
@@ -307,6 +320,36 @@ def _eval(args: argparse.Namespace) -> int:
                 triangulate=args.triangulate,
             )
     res["runtime"] = args.runtime
+    print(format_tables(res))
+    if args.json is not None:
+        write_json(args.json, res, inputs=inputs, indent=2)
+    return 0
+
+
+def _eval_stored(args: argparse.Namespace) -> int:
+    """``eval --pred``: the tables of stored predictions (a model's or a track's)."""
+    from inspector.outputs import check_outputs, write_json
+    from model.evaluate import format_tables
+    from model.pipeline import prepare_frames, run_stored_evaluation
+
+    for flag, given in (
+        ("--ckpt", args.ckpt is not None),
+        ("--ray", args.ray is not None),
+        ("--workers", args.workers is not None),
+        ("--triangulate", args.triangulate),
+        ("--runtime onnx", args.runtime != "torch"),
+    ):
+        if given:
+            raise InputError(
+                f"--pred scores predictions already made: drop {flag} (it runs a checkpoint)",
+                field="pred",
+            )
+    inputs = [*args.data, args.manifest, *args.pred]
+    check_outputs([args.json], inputs=[*inputs, args.cache])  # before any work
+    frames = prepare_frames(
+        args.data, manifest=args.manifest, stride=args.stride, cache=args.cache, progress=True
+    )
+    res = run_stored_evaluation(args.pred, frames, users=_users(args.users))
     print(format_tables(res))
     if args.json is not None:
         write_json(args.json, res, inputs=inputs, indent=2)

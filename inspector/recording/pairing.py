@@ -9,6 +9,8 @@ file and what to pass instead.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -18,7 +20,12 @@ from inspector.errors import InputError
 
 from . import schema as s
 
-__all__ = ["MIN_TIMESTAMP_MATCH", "check_predictions_for"]
+__all__ = [
+    "MIN_TIMESTAMP_MATCH",
+    "PredictionFileInfo",
+    "check_predictions_for",
+    "predictions_by_sequence",
+]
 
 #: Share of a prediction file's timestamps that must be frames of the sequence.
 MIN_TIMESTAMP_MATCH = 0.99
@@ -78,3 +85,72 @@ def check_predictions_for(
             topic=s.TOPIC_PRED_FRAME,
         )
     return meta
+
+
+@dataclass(frozen=True)
+class PredictionFileInfo:
+    """A predictions file given on the command line, before it is paired with its sequence.
+
+    Attributes:
+        path: the file.
+        sequence_id: the sequence it was made for (``prediction.sequence_id``, else the file's).
+        metadata: its ``prediction`` metadata record (model, checkpoint, tracker, ...).
+    """
+
+    path: Path
+    sequence_id: str
+    metadata: dict[str, Any]
+
+    @property
+    def model(self) -> str | None:
+        m = self.metadata.get("model")
+        return None if m is None else str(m)
+
+
+def predictions_by_sequence(
+    paths: Sequence[str | Path], *, field: str = "--pred", action: str = "score"
+) -> dict[str, PredictionFileInfo]:
+    """Opens predictions files (``inspector predict`` / ``inspector track``), one per sequence,
+    all of one model, and indexes them by the sequence they were made for.
+
+    Args:
+        paths: the files, any order.
+        field: the option that named them (in errors).
+        action: what is done with them (``score``, ``evaluate``: in errors).
+
+    Raises:
+        InputError: a file is missing or not a predictions file, two are for one sequence, or
+            they are of different models (``prediction.model``).
+    """
+    from .reader import SequenceReader
+
+    out: dict[str, PredictionFileInfo] = {}
+    first: PredictionFileInfo | None = None
+    for p in map(Path, paths):
+        if not p.is_file():
+            raise InputError("no such file", path=p, field=field)
+        with SequenceReader(p) as r:
+            if r.kind != "predictions":
+                raise InputError(
+                    f"is a {r.kind!r} recording, not a predictions file (made by inspector "
+                    "predict or inspector track)",
+                    path=p,
+                )
+            meta = dict(r.metadata.get(s.META_PREDICTION) or {})
+            info = PredictionFileInfo(p, str(meta.get("sequence_id") or r.sequence_id), meta)
+        if info.sequence_id in out:
+            raise InputError(
+                f"a second predictions file for sequence {info.sequence_id} (the first: "
+                f"{out[info.sequence_id].path})",
+                path=p,
+            )
+        if first is not None and info.model != first.model:
+            raise InputError(
+                f"is of model {info.model!r}, the other files of {first.model!r}: {action} one "
+                "model at a time",
+                path=p,
+                field="prediction.model",
+            )
+        first = first or info
+        out[info.sequence_id] = info
+    return out

@@ -25,8 +25,7 @@ from numpy.typing import NDArray
 from inspector.errors import InputError
 from inspector.geometry.conventions import q_wxyz_from_q_xyzw
 from inspector.recording import SequenceReader
-from inspector.recording import schema as s
-from inspector.recording.pairing import check_predictions_for
+from inspector.recording.pairing import check_predictions_for, predictions_by_sequence
 from inspector.recording.records import PredictionFrame
 
 from .scoring import PredictionBatch, ScoringSource
@@ -46,35 +45,9 @@ class StoredPredictions:
     """
 
     def __init__(self, paths: Sequence[str | Path]) -> None:
-        self.paths: dict[str, Path] = {}
-        meta0: dict | None = None
-        for p in map(Path, paths):
-            if not p.is_file():
-                raise InputError("no such file", path=p, field="--pred")
-            with SequenceReader(p) as r:
-                if r.kind != "predictions":
-                    raise InputError(
-                        f"is a {r.kind!r} recording, not a predictions file (made by inspector "
-                        "predict or inspector track)",
-                        path=p,
-                    )
-                meta = dict(r.metadata.get(s.META_PREDICTION) or {})
-                sid = str(meta.get("sequence_id") or r.sequence_id)
-            if sid in self.paths:
-                raise InputError(
-                    f"a second predictions file for sequence {sid} (the first: {self.paths[sid]})",
-                    path=p,
-                )
-            if meta0 is not None and meta.get("model") != meta0.get("model"):
-                raise InputError(
-                    f"is of model {meta.get('model')!r}, the other files of "
-                    f"{meta0.get('model')!r}: score one model at a time",
-                    path=p,
-                    field="prediction.model",
-                )
-            meta0 = meta0 or meta
-            self.paths[sid] = p
-        meta0 = meta0 or {}
+        index = predictions_by_sequence(paths, field="--pred", action="score")
+        self.paths: dict[str, Path] = {sid: info.path for sid, info in index.items()}
+        meta0 = next(iter(index.values())).metadata if index else {}
         self.name = str(meta0.get("model") or "predictions")
         identity = {
             "model": self.name,

@@ -160,3 +160,48 @@ def test_bad_checkpoints_and_inputs_exit_2_with_one_line(run, tmp_path, capsys):
         main(["export-onnx", "--ckpt", str(out / "last.pt"), "-o", str(tmp_path / "m.onnx")]) == 0
     )
     assert (tmp_path / "m.onnx").stat().st_size > 100_000
+
+
+def _close(a, b, path="") -> None:
+    """Two JSON results equal, floats to 1e-5 relative (stored predictions are float32)."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-5, abs=1e-6, nan_ok=True), path
+    else:
+        assert a == b, path
+
+
+def test_eval_of_stored_predictions_matches_eval_of_the_checkpoint(run, tmp_path, capsys):
+    d, out = run
+    src = d / "data" / "u2.mcap"  # the checkpoint's held-out user
+    pred = tmp_path / "u2.pred-last.mcap"
+    ckpt = str(out / "last.pt")
+    assert main(["predict", str(src), "--ckpt", ckpt, "-o", str(pred), "--threads", "1"]) == 0
+    a, b = tmp_path / "ckpt.json", tmp_path / "pred.json"
+    assert main(["eval", "--ckpt", ckpt, "--data", str(src), "--json", str(a)]) == 0
+    capsys.readouterr()
+    # The held-out user's frames need its file; the other users' are left out unasked...
+    data = ["--data", str(d / "data")]
+    assert main(["eval", "--pred", str(pred), *data, "--users", "0,2"]) == 2
+    err = capsys.readouterr().err
+    assert "no --pred file for sequence" in err and "u0.mcap" in err and "Traceback" not in err
+    # ... as the checkpoint the file names is at hand: its held-out user is chosen.
+    assert main(["eval", "--pred", str(pred), *data, "--json", str(b)]) == 0
+    text = capsys.readouterr().out
+    assert "stored predictions (1 file): a prediction on 4 of 4 frames" in text
+    assert "every figure below covers users [2]: held out in training" in text
+    ra, rb = json.loads(a.read_text()), json.loads(b.read_text())
+    assert rb["predictions"] == [str(pred)] and rb["checkpoint_sha256"] == ra["checkpoint_sha256"]
+    _close(ra["detection"], rb["detection"])
+    for key in ("true_positives", "uv0_px", "uv1_px", "xyz_m", "error_3d_m"):
+        assert (key in ra["fields"]) == (key in rb["fields"]), key
+        if key in ra["fields"]:
+            _close(ra["fields"][key], rb["fields"][key], key)
+    assert (ra["users"], ra["users_role"]) == (rb["users"], rb["users_role"])
+    # A checkpoint's options make no sense with stored predictions: one line, exit 2.
+    assert main(["eval", "--pred", str(pred), "--data", str(src), "--ckpt", ckpt]) == 2
+    err = capsys.readouterr().err
+    assert "--pred scores predictions already made: drop --ckpt" in err

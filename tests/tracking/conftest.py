@@ -2,7 +2,7 @@
 
 The motion is ``construct.construct``'s (exact IMU at 200 Hz, camera clock); the recording is
 a ``labelled`` sequence (320x240 blank images, both IMU topics, ``/truth/frame`` and ``/labels``
-equal to the truth, kept) and the predictions
+equal to the truth with the hand cube's box, kept) and the predictions
 file holds, per frame, a detection near the truth (ray-frame noise, its projections in both
 images, the true hand cube's box) and a low-scored decoy, as ``inspector predict`` writes them.
 """
@@ -41,7 +41,15 @@ def _label(k: int, t: int, c: Constructed, rig: StereoRig) -> FrameLabel:
     cams = []
     for cam, Tc in ((rig.cam0, T), (rig.cam1, rig.T_cam1_cam0 @ T)):
         uv, ok = cam.project(Tc[:3, 3])
-        cams.append(CameraLabel(uv, float(Tc[2, 3]), bool(ok and cam.in_image(uv))))
+        # The hand cube's box, as the labeller boxes it (``inspector eval`` scores against it).
+        boxes = boxes_from_corners(cam, project_points(cam, Tc[None], HAND_CUBE_TIP))
+        valid = bool(boxes.valid[0])
+        box = boxes.xyxy[0].copy() if valid else None
+        cams.append(
+            CameraLabel(
+                uv, float(Tc[2, 3]), bool(ok and cam.in_image(uv)), box_xyxy=box, box_valid=valid
+            )
+        )
     R, pos = _cam_pose(np.array([(t - c.inputs.t_ns[0]) * 1e-9]))
     T_vicon_cam0 = np.eye(4)
     T_vicon_cam0[:3, :3], T_vicon_cam0[:3, 3] = R[0], pos[0]
