@@ -84,3 +84,31 @@ def test_eval_refuses_a_track_of_another_recording(
     # A labelled recording where a predictions file is expected.
     assert main(["eval", "--data", str(f.sequence), "--pred", str(f.sequence)]) == 2
     assert "not a predictions file" in capsys.readouterr().err
+
+
+def test_predictions_files_are_indexed_one_per_sequence_one_model(
+    track_files: TrackFiles, tmp_path: Path
+) -> None:
+    """The index behind ``score --pred`` and ``eval --pred``: refusals name the file."""
+    from inspector.errors import InputError
+    from inspector.recording.pairing import predictions_by_sequence
+    from inspector.review.stored import StoredPredictions
+
+    f = track_files
+    track = tmp_path / "t.mcap"
+    assert main(["track", str(f.sequence), "--pred", str(f.pred), "-o", str(track)]) == 0
+    index = predictions_by_sequence([f.pred])
+    assert list(index) == [f.sequence_id] and index[f.sequence_id].model == "fake"
+    with pytest.raises(InputError, match="a second predictions file for sequence") as exc:
+        predictions_by_sequence([f.pred, track])
+    assert str(track) in str(exc.value)
+    other = write_track_files(tmp_path, seed=3)
+    other_track = tmp_path / "o.mcap"
+    assert (
+        main(["track", str(other.sequence), "--pred", str(other.pred), "-o", str(other_track)]) == 0
+    )
+    with pytest.raises(InputError, match="score one model at a time"):
+        StoredPredictions([f.pred, other_track])
+    with pytest.raises(InputError, match="no such file"):
+        predictions_by_sequence([tmp_path / "missing.mcap"])
+    assert StoredPredictions([track, other_track]).name == "track-fake"
