@@ -5,7 +5,7 @@ recording and the model and finds the frames left to score (``scoring.plan_recor
 interrupted run resumes), cuts them into the batches the local command would predict
 (``ScoringPlan.batches``) and groups consecutive batches into chunks. Per chunk, a decoding actor
 (a long-lived CPU worker, one per inference actor, chunks dealt round-robin) decodes the image
-pairs and resizes them to the network input (``predictor.resize_pairs``, uint8:
+pairs and resizes them to the network input (``network_input.resize_pairs``, uint8, no torch:
 a quarter of the bytes of the float input through the object store);
 an actor of a ``ray.util.ActorPool`` (each loads the checkpoint once) predicts the chunk batch by
 batch; the driver commits each batch (``scoring.store_batch``) as it arrives and, once a
@@ -91,8 +91,9 @@ def chunks_of(plans: Sequence[ScoringPlan], *, batch_size: int, chunk_batches: i
 
 def decode_chunk(chunk: Chunk, input_size: tuple[int, int], stereo: bool) -> list[NDArray]:
     """In a CPU task: each batch's pairs decoded and resized to the network input,
-    (B, C, h, w) uint8 (``predictor.resize_pairs``; the actor scales them)."""
-    from inspector.review.predictor import resize_pairs
+    (B, C, h, w) uint8 (``network_input.resize_pairs``; the actor scales them). Imports no
+    torch: a decoding worker starts in a second, not the several torch's import takes."""
+    from inspector.review.network_input import resize_pairs
 
     src = RecordingSource(chunk.path)
     try:
@@ -129,7 +130,7 @@ class ScoreActor:
         import torch
 
         from inspector.recording import SequenceReader
-        from inspector.review.predictor import scale_pairs
+        from inspector.review.network_input import scale_pairs
 
         rig = self._rigs.get(chunk.path)
         if rig is None:

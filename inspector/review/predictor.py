@@ -21,7 +21,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 import torch
 from numpy.typing import NDArray
@@ -31,6 +30,9 @@ from inspector.geometry.lift import scale_pixels
 from inspector.geometry.rig import StereoRig
 from inspector.geometry.transforms import q_wxyz_from_R, se3_apply
 
+from .network_input import preprocess_pairs as preprocess_pairs
+from .network_input import resize_pairs as resize_pairs
+from .network_input import scale_pairs as scale_pairs
 from .scoring import PredictionBatch
 
 if TYPE_CHECKING:
@@ -49,53 +51,6 @@ def _torch_threads(n: int | None) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
-
-
-def resize_pairs(
-    images: NDArray[np.uint8], *, input_size: tuple[int, int], stereo: bool
-) -> NDArray[np.uint8]:
-    """Image pairs at the network's input size (the first half of :func:`preprocess_pairs`).
-
-    Args:
-        images: (B, 2, H, W) uint8 pairs (cam0, cam1) in the recording's pixels.
-        input_size: (h, w) of the network input.
-        stereo: both images; else cam0's alone.
-
-    Returns:
-        (B, C, h, w) uint8, C = 2 (stereo) or 1, each image downscaled with ``cv2.INTER_AREA``.
-    """
-    h, w = input_size
-    imgs = images if stereo else images[:, :1]
-    if imgs.shape[2:] != (h, w):
-        out = np.empty((*imgs.shape[:2], h, w), np.uint8)
-        for b in range(imgs.shape[0]):
-            for c in range(imgs.shape[1]):
-                out[b, c] = cv2.resize(imgs[b, c], (w, h), interpolation=cv2.INTER_AREA)
-        imgs = out
-    return np.ascontiguousarray(imgs)
-
-
-def scale_pairs(resized: NDArray[np.uint8]) -> NDArray[np.float32]:
-    """:func:`resize_pairs`' output as the network input: float32 in [0, 1]."""
-    return resized.astype(np.float32) / np.float32(255.0)
-
-
-def preprocess_pairs(
-    images: NDArray[np.uint8], *, input_size: tuple[int, int], stereo: bool
-) -> NDArray[np.float32]:
-    """Image pairs as the network's input (what ``model.data`` feeds it in training).
-
-    Args:
-        images: (B, 2, H, W) uint8 pairs (cam0, cam1) in the recording's pixels.
-        input_size: (h, w) of the network input.
-        stereo: both images as two channels; else cam0's alone.
-
-    Returns:
-        (B, C, h, w) float32 in [0, 1], C = 2 (stereo) or 1: :func:`resize_pairs` then
-        :func:`scale_pairs` (``inspector.cluster`` runs the first in a decoding task and the
-        second in the inference actor: a quarter of the bytes between them). No torch.
-    """
-    return scale_pairs(resize_pairs(images, input_size=input_size, stereo=stereo))
 
 
 class CheckpointPredictor:
