@@ -135,6 +135,15 @@ class Progress:
     def _write(self, text: str) -> None:
         print(text, file=self._stream, flush=True)
 
+    def write(self, text: str, *, file: TextIO | None = None) -> None:
+        """Prints ``text`` as a line of its own (default: to ``sys.stdout``), above the bar
+        when one is drawn, so a result line does not break it."""
+        out = file if file is not None else sys.stdout
+        if self._bar is not None:
+            self._bar.write(text, file=out)
+        else:
+            print(text, file=out, flush=True)
+
     def close(self, *, complete: bool = True) -> None:
         """Ends the display: the bar is removed; plain output ends with a line of the count."""
         if self._closed:

@@ -13,6 +13,7 @@ from types import ModuleType
 from typing import Any
 
 from inspector.labelling.folder import FolderJob, FolderRunner, label_job
+from inspector.progress import Progress
 
 from .progress import DriverBar, progress_actor, reporter
 from .runtime import MAX_RETRIES, wait_all
@@ -26,12 +27,12 @@ def _label_task(job: FolderJob, handeye_method: str, counter: Any) -> dict[str, 
 
 
 def ray_label_runner(
-    ray: ModuleType, *, handeye_method: str = "auto", bar: Any | None = None
+    ray: ModuleType, *, handeye_method: str = "auto", bar: Progress | None = None
 ) -> FolderRunner:
     """A ``label_folder`` runner: one task (1 CPU) per capture on ``ray``.
 
     Args:
-        bar: a ``tqdm`` bar over the frames of the captures to label (``total`` set here).
+        bar: a ``Progress`` over the frames of the captures to label (its total set here).
     """
     task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_label_task)
 
@@ -41,8 +42,7 @@ def ray_label_runner(
         counter = progress_actor(ray)
         driver = None
         if bar is not None:
-            bar.total = sum(j.frames for j in jobs)
-            bar.refresh()
+            bar.set_total(sum(j.frames for j in jobs))
             driver = DriverBar(ray, counter, bar)
         refs = [task.remote(job, handeye_method, counter) for job in jobs]
         wait_all(

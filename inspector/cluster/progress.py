@@ -1,7 +1,9 @@
-"""One progress bar for a whole Ray job, fed by its workers.
+"""One progress display for a whole Ray job, fed by its workers.
 
 Workers report how far *their* piece of work is (``report(key, done)``: the frames written of
-one file, say) to one small actor; the driver polls the sum and moves its ``tqdm`` bar. Reports
+one file, say) to one small actor; the driver polls the sum and moves its
+:class:`inspector.progress.Progress` (tqdm's bar on a terminal, periodic plain lines in a log,
+as the local commands show). Reports
 set a piece's count rather than add to it, so a task that Ray re-runs after its worker died
 starts its piece again from zero instead of counting its frames twice.
 """
@@ -10,7 +12,10 @@ from __future__ import annotations
 
 import time
 from types import ModuleType
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    from inspector.progress import Progress
 
 #: A worker reports at most this often (seconds), and always at the end of its piece.
 REPORT_EVERY_S = 0.25
@@ -55,26 +60,26 @@ def reporter(actor: Any, key: str) -> Reporter:
 
 
 class DriverBar:
-    """The driver's side: a ``tqdm`` bar moved to the workers' total on each :meth:`poll`.
+    """The driver's side: a :class:`~inspector.progress.Progress` moved to the workers' total
+    on each :meth:`poll`.
 
     Args:
         ray: the ray module.
         actor: from :func:`progress_actor`.
-        bar: a ``tqdm`` bar (or anything with ``n``, ``total`` and ``refresh()``).
+        bar: the display (``Progress``: its ``n``, ``total`` and ``to(done)``).
         offset: units done before this job (resumed work), shown as done.
     """
 
-    def __init__(self, ray: ModuleType, actor: Any, bar: Any, *, offset: int = 0) -> None:
+    def __init__(self, ray: ModuleType, actor: Any, bar: Progress, *, offset: int = 0) -> None:
         self.ray, self.actor, self.bar, self.offset = ray, actor, bar, offset
 
     def poll(self) -> None:
         try:
             done = int(self.ray.get(self.actor.total.remote(), timeout=10))
-        except Exception:  # a restarting counter: the bar waits for the next poll
+        except Exception:  # a restarting counter: the display waits for the next poll
             return
         n = self.offset + done
         if self.bar.total is not None:
             n = min(n, self.bar.total)
         if n != self.bar.n:
-            self.bar.n = n
-            self.bar.refresh()
+            self.bar.to(n)

@@ -15,6 +15,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from inspector.progress import Progress
 from inspector.synth.dataset import Job, Runner, run_job
 
 from .progress import DriverBar, progress_actor, reporter
@@ -28,11 +29,11 @@ def _job_task(out_dir: str, job: Job, counter: Any) -> dict[str, Any]:
     return res
 
 
-def ray_runner(ray: ModuleType, *, bar: Any | None = None) -> Runner:
+def ray_runner(ray: ModuleType, *, bar: Progress | None = None) -> Runner:
     """A ``run_dataset`` runner submitting one task (1 CPU) per job to ``ray``.
 
     Args:
-        bar: a ``tqdm`` bar over the frames of the jobs to do (its ``total`` set here).
+        bar: a ``Progress`` over the frames of the jobs to do (its total set here).
     """
     task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_job_task)
 
@@ -40,8 +41,7 @@ def ray_runner(ray: ModuleType, *, bar: Any | None = None) -> Runner:
         counter = progress_actor(ray)
         driver = None
         if bar is not None:
-            bar.total = sum(j.config.frames for j in todo)
-            bar.refresh()
+            bar.set_total(sum(j.config.frames for j in todo))
             driver = DriverBar(ray, counter, bar)
         refs = [task.remote(str(folder), job, counter) for job in todo]
         wait_all(

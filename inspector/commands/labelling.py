@@ -4,7 +4,6 @@ only (logic in inspector.labelling)."""
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from inspector.cluster.runtime import add_ray_argument
@@ -196,11 +195,10 @@ def _label(args: argparse.Namespace) -> int:
 
 
 def _label_folder(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from inspector.errors import InputError
     from inspector.labelling.folder import label_folder
     from inspector.outputs import check_outputs, write_json
+    from inspector.progress import Progress
 
     if args.handeye is not None or args.tip is not None:
         raise InputError(
@@ -209,22 +207,20 @@ def _label_folder(args: argparse.Namespace) -> int:
             path=args.raw,
         )
     check_outputs([args.json], inputs=[args.raw])  # before any work
-    disable = args.no_progress or not sys.stderr.isatty()
+    # A bar on a terminal, periodic plain lines in a log (the --ray workers feed it too).
+    with Progress(None, desc="label", unit="frame", enabled=not args.no_progress) as bar:
 
-    def done(res: dict) -> None:
-        c = res["labelling"]["counts"]
-        tqdm.write(
-            f"{res['raw']} -> {args.output / res['output']}: "
-            + ", ".join(f"{k} {v}" for k, v in c.items()),
-            file=sys.stdout,
-        )
-
-    with tqdm(total=0, desc="label", unit="frame", disable=disable, file=sys.stderr) as bar:
+        def done(res: dict) -> None:
+            c = res["labelling"]["counts"]
+            bar.write(
+                f"{res['raw']} -> {args.output / res['output']}: "
+                + ", ".join(f"{k} {v}" for k, v in c.items())
+            )
 
         def progress(done_frames: int, total: int) -> None:
-            bar.total = total
-            bar.n = done_frames
-            bar.refresh()
+            if bar.total != total:
+                bar.set_total(total)
+            bar.to(done_frames)
 
         if args.ray is not None:
             from inspector.cluster.label import ray_label_runner

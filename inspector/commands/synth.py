@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -236,18 +235,17 @@ def _dataset(args: argparse.Namespace) -> int:
 
 def _dataset_on_ray(args: argparse.Namespace, jobs: list[Job]) -> DatasetReport:
     """The files as Ray tasks; one bar over the frames to write, fed by the workers."""
-    from tqdm import tqdm
-
     from inspector.cluster.runtime import ray_session
     from inspector.cluster.synth import ray_runner
+    from inspector.progress import Progress
     from inspector.synth.dataset import run_dataset
 
     with ray_session(args.ray) as ray:
-        with tqdm(
-            total=0, unit="frame", desc="synth-dataset", file=sys.stderr, disable=args.no_progress
+        with Progress(
+            None, desc="synth-dataset", unit="frame", enabled=not args.no_progress
         ) as bar:
 
             def done(res: dict) -> None:
-                bar.set_postfix_str(f"{res['file']} {res['seconds']:.0f}s")
+                bar.update(0, note=f"{res['file']} {res['seconds']:.0f} s")
 
             return run_dataset(args.output_dir, jobs, on_done=done, runner=ray_runner(ray, bar=bar))
