@@ -273,46 +273,72 @@ def _summary_line(path: Path, s: ScoreSummary) -> str:
 def _score_on_ray(
     args: argparse.Namespace, recordings: list[Path], config: RuleConfig, calibration: object
 ) -> int:
-    from tqdm import tqdm
-
+    from inspector.cluster.evidence import score_without_network_on_ray
     from inspector.cluster.runtime import ray_session
     from inspector.cluster.score import score_on_ray
     from inspector.commands.model import DEFAULT_CKPT
+    from inspector.progress import Progress
     from inspector.review.calibration import Calibration
     from inspector.review.store import ReviewStore
 
     assert isinstance(calibration, Calibration)
-    if args.pred or args.no_model:
-        raise InputError(
-            "--ray scores with a checkpoint (--ckpt); stored predictions (--pred) and "
-            "--no-model are scored here without a model: drop --ray",
-            field="ray",
-        )
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}", field="workers")
+    stored = None
+    if args.pred or args.no_model:
+        if args.workers is not None:
+            raise InputError(
+                "--workers sets the inference actors, and --pred / --no-model run no network: "
+                "drop --workers (the tasks use the cluster's CPUs)",
+                field="workers",
+            )
+        from inspector.review.stored import StoredPredictions
+
+        stored = _predictor(args, recordings)  # before any work: every recording has a file
+        assert stored is None or isinstance(stored, StoredPredictions)
     with ray_session(args.ray) as ray, ReviewStore(args.db, create=True) as store:
-        with tqdm(total=0, desc="score", unit="frame", file=sys.stderr) as bar:
+        # A bar on a terminal, periodic plain lines in a log: the workers' results move it.
+        with Progress(None, desc="score", unit="frame") as bar:
 
             def progress(done: int, total: int) -> None:
-                bar.total = total
-                bar.n = done
-                bar.refresh()
+                if bar.total != total:
+                    bar.set_total(total)
+                bar.to(done)
 
-            score_on_ray(
-                ray,
-                store,
-                recordings,
-                args.ckpt or DEFAULT_CKPT,
-                config=config,
-                batch_size=args.batch_size,
-                workers=args.workers,
-                threads=args.threads,
-                required_verdicts=2 if args.double_review else 1,
-                calibration=calibration,
-                min_probability=args.min_probability,
-                progress=progress,
-                on_summary=lambda path, s: bar.write(_summary_line(path, s), file=sys.stdout),
-            )
+            def summary(path: Path, s: ScoreSummary) -> None:
+                bar.write(_summary_line(path, s))
+
+            kwargs = {
+                "batch_size": args.batch_size,
+                "required_verdicts": 2 if args.double_review else 1,
+                "min_probability": args.min_probability,
+            }
+            if args.pred or args.no_model:
+                score_without_network_on_ray(
+                    ray,
+                    store,
+                    recordings,
+                    stored,
+                    config=config,
+                    calibration=calibration,
+                    progress=progress,
+                    on_summary=summary,
+                    **kwargs,
+                )
+            else:
+                score_on_ray(
+                    ray,
+                    store,
+                    recordings,
+                    args.ckpt or DEFAULT_CKPT,
+                    config=config,
+                    calibration=calibration,
+                    progress=progress,
+                    on_summary=summary,
+                    workers=args.workers,
+                    threads=args.threads,
+                    **kwargs,
+                )
         p = store.progress()
     print(f"{args.db}: {p['remaining']} items to review, {p['reviewed']} reviewed")
     return 0

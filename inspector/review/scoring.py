@@ -308,7 +308,7 @@ class ScoringPlan:
         return [t[i : i + batch_size] for i in range(0, len(t), batch_size)]
 
 
-def _register(store: ReviewStore, source: ScoringSource) -> tuple[int, LabelArrays, int]:
+def register_recording(store: ReviewStore, source: ScoringSource) -> tuple[int, LabelArrays, int]:
     """Registers ``source`` and its kept frames: (recording id, label arrays, ``/labels`` count)."""
     labels = source.labels()
     arrays = label_arrays(labels, triangulate=source.triangulate, path=source.path)
@@ -321,7 +321,7 @@ def plan_recording(
     store: ReviewStore, source: ScoringSource, predictor: TipPredictor
 ) -> ScoringPlan:
     """Registers ``source`` (recording, kept frames, model) and finds the frames left to score."""
-    rec_id, arrays, num_labels = _register(store, source)
+    rec_id, arrays, num_labels = register_recording(store, source)
     model_id = store.model_id(predictor.name, predictor.checkpoint_sha256)
     done = store.scored_frames(rec_id, model_id)
     todo = tuple(int(f) for f in arrays.frame_index if int(f) not in done)
@@ -402,7 +402,7 @@ def recording_evidence(
     """
     config = config or RuleConfig()
     if predictor is None:
-        rec_id, arrays, _ = _register(store, source)
+        rec_id, arrays, _ = register_recording(store, source)
         if on_total is not None:
             on_total(0)
         return _evidence(store, source, rec_id, None, arrays, config, predicted=0, resumed=0)
@@ -435,20 +435,40 @@ def _evidence(
     resumed: int,
 ) -> RecordingEvidence:
     """Every kept frame's evidence, with the model's stored predictions (``model_id``)."""
-    n = len(arrays.frame_index)
+    pred_all = stored_tips(store, recording_id, model_id, arrays)
+    ev = evidence_of(source, arrays, pred_all, config)
+    return RecordingEvidence(recording_id, model_id, arrays, ev, predicted, resumed)
+
+
+def stored_tips(
+    store: ReviewStore, recording_id: int, model_id: int | None, arrays: LabelArrays
+) -> NDArray[np.float64] | None:
+    """The model's stored tips of the kept frames: (N, 3) float64, metres in cam0, NaN where
+    it found none or has not scored the frame; None without a model."""
+    if model_id is None:
+        return None
     pos = {int(f): k for k, f in enumerate(arrays.frame_index)}
-    pred_all = None
-    if model_id is not None:
-        pred_all = np.full((n, 3), np.nan)
-        for f, _err, xyz in store.scores(recording_id, model_id):
-            if xyz is not None and f in pos:
-                pred_all[pos[f]] = xyz
+    pred_all = np.full((len(arrays.frame_index), 3), np.nan)
+    for f, _err, xyz in store.scores(recording_id, model_id):
+        if xyz is not None and f in pos:
+            pred_all[pos[f]] = xyz
+    return pred_all
+
+
+def evidence_of(
+    source: ScoringSource,
+    arrays: LabelArrays,
+    tip_pred_m: NDArray[np.float64] | None,
+    config: RuleConfig,
+) -> EvidenceSet:
+    """Every kept frame's evidence from the recording (its IMU streams, rig) and the model's
+    tips (:func:`stored_tips`; None: model-free). Reads no database: runs on any worker."""
     imu_of = getattr(source, "imu", None)
     imu = cast("ImuSeries | None", imu_of() if callable(imu_of) else None)
     head_of = getattr(source, "imu_headset", None)
     imu_head = cast("ImuSeries | None", head_of() if callable(head_of) else None)
     rig = getattr(source, "rig", None)
-    ev = compute_evidence(
+    return compute_evidence(
         arrays.frame_index,
         arrays.timestamps_ns,
         tip_cam0_m=arrays.tip_cam0_m,
@@ -457,12 +477,11 @@ def _evidence(
         imu=imu,
         T_vicon_cam0=arrays.T_vicon_cam0,
         imu_headset=imu_head,
-        tip_pred_m=pred_all,
-        rig=rig if pred_all is not None else None,
+        tip_pred_m=tip_pred_m,
+        rig=rig if tip_pred_m is not None else None,
         stereo_threshold_mm=config.stereo_threshold_mm,
         limits=config.limits,
     )
-    return RecordingEvidence(recording_id, model_id, arrays, ev, predicted, resumed)
 
 
 def score_recording(
@@ -501,7 +520,7 @@ def score_recording(
         progress=progress,
         on_total=on_total,
     )
-    return _queue(
+    return queue_evidence(
         store,
         source,
         prep,
@@ -534,7 +553,7 @@ def finish_recording(
         predicted=len(plan.todo),
         resumed=plan.resumed,
     )
-    return _queue(
+    return queue_evidence(
         store,
         plan.source,
         prep,
@@ -545,7 +564,7 @@ def finish_recording(
     )
 
 
-def _queue(
+def queue_evidence(
     store: ReviewStore,
     source: ScoringSource,
     prep: RecordingEvidence,

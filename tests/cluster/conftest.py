@@ -42,16 +42,31 @@ def ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="package")
 def labelled(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     """Two tiny labelled recordings (the review tests' writer), 16 frames each, label faults
-    planted (moved labels: queued items)."""
+    planted (moved labels: queued items); the second has a controller IMU (its evidence)."""
     from tests.review.recordings import write_labelled
 
     d = tmp_path_factory.mktemp("labelled")
     paths = []
     for k in range(2):
         p = d / f"seq{k}.mcap"
-        write_labelled(p, FRAMES, sequence_id=f"seq-{k}", label_offsets_m={5 + k: 0.08, 11: 0.1})
+        offsets = {5 + k: 0.08, 11: 0.1}
+        write_labelled(p, FRAMES, sequence_id=f"seq-{k}", label_offsets_m=offsets, imu=k == 1)
         paths.append(p)
     return paths
+
+
+@pytest.fixture(scope="package")
+def predictions(labelled: list[Path], ckpt: Path) -> list[Path]:
+    """``inspector predict`` files of the ``labelled`` recordings (the local command)."""
+    from inspector.cli import main
+
+    out = []
+    for rec in labelled:
+        p = rec.with_name(f"{rec.stem}.pred.mcap")
+        argv = ["predict", str(rec), "--ckpt", str(ckpt), "-o", str(p), "--threads", "1"]
+        assert main(argv) == 0
+        out.append(p)
+    return out
 
 
 #: Frames of each of the ``labelled`` recordings.
@@ -65,7 +80,7 @@ def review_tables(db: Path) -> dict[str, list[tuple]]:
     con = sqlite3.connect(db)
     try:
         out = {}
-        for table in ("recordings", "frames", "models", "frame_scores", "items"):
+        for table in ("recordings", "frames", "models", "frame_scores", "frame_evidence", "items"):
             cols = [r[1] for r in con.execute(f"PRAGMA table_info({table})")]
             keep = [c for c in cols if c not in TIME_COLUMNS]
             out[table] = sorted(con.execute(f"SELECT {', '.join(keep)} FROM {table}").fetchall())

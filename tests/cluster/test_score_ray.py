@@ -1,9 +1,11 @@
 """`inspector score --ray` on a local Ray instance: the review database of the local command,
-also when an inference actor is killed mid-run (restarted by Ray: nothing lost or doubled)."""
+also when an inference actor is killed mid-run (restarted by Ray: nothing lost or doubled),
+with stored predictions (--pred) and without a model (--no-model); the progress a log sees."""
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import sqlite3
@@ -95,8 +97,18 @@ def test_score_on_ray_equals_the_local_command_with_an_actor_killed_mid_run(
     finally:
         killer.stop.set()
         killer.join()
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert killer.killed is not None and _gone(killer.killed)
+    # stderr is no terminal: plain progress lines (no bar), one per batch committed (each
+    # batch is 1/8 of the frames, over the 10 % between lines), counted once despite the
+    # re-run chunk, and a last line at 100 %.
+    assert "\r" not in captured.err
+    lines = [ln for ln in captured.err.splitlines() if ln.startswith("score: ")]
+    counts = [int(m[1]) for ln in lines if (m := re.match(r"score: (\d+)/32 frames", ln))]
+    assert len(counts) == len(lines) >= 4, captured.err
+    assert counts == sorted(set(counts)) and all(c % 4 == 0 for c in counts)
+    assert re.fullmatch(r"score: 32/32 frames \(100 %\) in \d+\.\d s", lines[-1])
     assert killer.scored_at_kill < 2 * FRAMES  # killed mid-run
     want, got = review_tables(local), review_tables(db)
     assert len(got["frame_scores"]) == 2 * FRAMES  # every kept frame, once
@@ -112,19 +124,36 @@ def test_score_on_ray_equals_the_local_command_with_an_actor_killed_mid_run(
     assert review_tables(db) == review_tables(tmp_path / "again.sqlite")
 
 
-def test_progress_counts_each_batch_once(ray_instance, labelled: list[Path], ckpt: Path, tmp_path):
-    from inspector.cluster.score import score_on_ray
-    from inspector.review.store import ReviewStore
+@pytest.mark.parametrize("model", ["--pred", "--no-model"])
+def test_score_on_ray_without_a_network_equals_the_local_command(
+    ray_instance, labelled: list[Path], predictions: list[Path], model: str, tmp_path: Path, capsys
+) -> None:
+    extra = ["--pred", *map(str, predictions)] if model == "--pred" else ["--no-model"]
+    local, db = tmp_path / "local.sqlite", tmp_path / "ray.sqlite"
+    base = ["score", *map(str, labelled), *extra, "--batch-size", "4"]
+    assert main([*base, "--db", str(local)]) == 0
+    want_out = capsys.readouterr().out
+    assert main([*base, "--db", str(db), "--ray"]) == 0
+    got_out = capsys.readouterr().out
+    tables = review_tables(db)
+    assert tables == review_tables(local)  # recordings, frames, scores, items: all equal
+    assert tables["items"], "the planted label faults are queued"
+    assert len(tables["frame_scores"]) == (2 * FRAMES if model == "--pred" else 0)
+    assert got_out.splitlines()[:2] == want_out.splitlines()[:2]  # the same summary lines
+    # Resumed: nothing predicted again, the same queue.
+    assert main([*base, "--db", str(db), "--ray"]) == 0
+    assert main([*base, "--db", str(local)]) == 0
+    assert review_tables(db) == review_tables(local)
 
-    seen: list[tuple[int, int]] = []
-    with ReviewStore(tmp_path / "review.sqlite", create=True) as store:
-        score_on_ray(
-            ray_instance,
-            store,
-            labelled[:1],
-            ckpt,
-            batch_size=4,
-            workers=1,
-            progress=lambda done, total: seen.append((done, total)),
-        )
-    assert seen == [(4 * (k + 1), FRAMES) for k in range(FRAMES // 4)]
+
+def test_score_on_ray_refuses_a_predictions_file_of_another_recording(
+    labelled: list[Path], predictions: list[Path], tmp_path: Path, capsys
+) -> None:
+    argv = ["score", str(labelled[0]), "--pred", str(predictions[1]), "--ray"]
+    assert main([*argv, "--db", str(tmp_path / "r.sqlite")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"inspector score: error: {labelled[0]}: no --pred file for sequence seq-0; pass the "
+        "predictions file made for this recording"
+    ]
+    assert not (tmp_path / "r.sqlite").exists()  # refused before any work
