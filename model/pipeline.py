@@ -265,7 +265,7 @@ def run_evaluation(
     triangulate: bool = False,
     batch_size: int = 16,
     depth_mode: str = "fused",
-    detect: Callable[[SSDAFParts, FrameSet, int], list[Detections]] | None = None,
+    detect: Callable[..., list[Detections]] | None = None,
 ) -> dict[str, Any]:
     """The paper's tables for a checkpoint on ``frames`` (restricted to ``users``).
 
@@ -276,8 +276,10 @@ def run_evaluation(
     Args:
         depth_mode: how stereo-tip variants set the depth ("fused", "triangulated",
             "regressed"; ``model.fields.LiftContext``).
-        detect: ``detect(parts, frames, batch_size)`` -> one ``Detections`` per frame, instead
-            of ``run_frames`` here (``inspector.cluster``'s actor pool; torch runtime only).
+        detect: ``detect(parts, frames, batch_size, cam=0)`` -> one ``Detections`` per frame
+            of camera ``cam``'s images (stereo variants: both), instead of ``run_frames`` here
+            (``inspector.cluster``'s actor pool, which holds its own runtime: torch or onnx;
+            ``runtime`` must then be None).
 
     Raises:
         InputError: none of the held-out users (or of ``users``) has frames here.
@@ -309,17 +311,17 @@ def run_evaluation(
         frames = frames.subset(np.isin(frames.users, np.asarray(users)))
         if len(frames) == 0:
             raise InputError(f"no frames of users {users} in the data (users there: {present})")
+    if detect is not None and runtime is not None:
+        raise ValueError("give runtime to the detect callable, not beside it")
     if triangulate:
-        if detect is not None:
-            raise InputError("--triangulate runs on this machine only; drop --ray")
-        d0, _, xyz = triangulate_frames(parts, frames, runtime=runtime, batch_size=batch_size)
+        d0, _, xyz = triangulate_frames(
+            parts, frames, runtime=runtime, batch_size=batch_size, detect=detect
+        )
         res = evaluate_detections(parts, frames, d0, xyz_override=xyz)
         res["model"] = f"{parts.title} x2 + triangulation"
     else:
         if detect is not None:
-            if runtime is not None:
-                raise InputError("--ray runs the torch runtime only; drop --runtime onnx")
-            dets = detect(parts, frames, batch_size)
+            dets = detect(parts, frames, batch_size, cam=0)
         else:
             dets = run_frames(parts, frames, runtime=runtime, batch_size=batch_size)
         res = evaluate_detections(parts, frames, dets, depth_mode=depth_mode)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 from numpy.typing import NDArray
@@ -33,17 +35,31 @@ def _tip_uv(det: Detections) -> NDArray[np.float64]:
 
 
 def triangulate_frames(
-    parts: SSDAFParts, frames: FrameSet, *, runtime: Runtime | None = None, batch_size: int = 16
+    parts: SSDAFParts,
+    frames: FrameSet,
+    *,
+    runtime: Runtime | None = None,
+    batch_size: int = 16,
+    detect: Callable[..., list[Detections]] | None = None,
 ) -> tuple[list[Detections], list[Detections], NDArray[np.float64]]:
     """Runs the mono model on cam0 and cam1 images and triangulates the two top tips.
+
+    Args:
+        detect: ``detect(parts, frames, batch_size, cam=c)`` -> one ``Detections`` per frame
+            (``inspector.cluster``'s actor pool, which holds its own runtime), instead of
+            ``run_frames`` with ``runtime`` here.
 
     Returns:
         (cam0 detections, cam1 detections, (N, 3) tip in cam0, metres; NaN where the rays do
         not meet in front of both cameras or a camera has no detection).
     """
     _check(parts)
-    d0 = run_frames(parts, frames, runtime=runtime, batch_size=batch_size, cam=0)
-    d1 = run_frames(parts, frames, runtime=runtime, batch_size=batch_size, cam=1)
+    if detect is None:
+        d0 = run_frames(parts, frames, runtime=runtime, batch_size=batch_size, cam=0)
+        d1 = run_frames(parts, frames, runtime=runtime, batch_size=batch_size, cam=1)
+    else:
+        d0 = detect(parts, frames, batch_size, cam=0)
+        d1 = detect(parts, frames, batch_size, cam=1)
     return d0, d1, triangulate_detections(frames, d0, d1)
 
 

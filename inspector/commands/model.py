@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -314,23 +313,18 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _eval_on_ray(args: argparse.Namespace) -> dict:
-    """Loading as one Ray task per recording, inference on an actor pool; tables here."""
-    from tqdm import tqdm
-
-    from inspector.cluster.evaluate import detections_runner, sequence_map
+    """Loading as one Ray task per recording, inference on an actor pool (torch, or the
+    network exported once and run by onnxruntime; cam0 then cam1 with --triangulate); tables
+    and triangulation here."""
+    from inspector.cluster.evaluate import DetectionsRunner, sequence_map
     from inspector.cluster.runtime import ray_session
+    from inspector.progress import Progress
     from model.pipeline import prepare_frames, run_evaluation
 
-    if args.runtime != "torch" or args.triangulate:
-        raise InputError(
-            "--ray runs the torch runtime without --triangulate; drop --runtime onnx / "
-            "--triangulate or --ray",
-            field="ray",
-        )
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}", field="workers")
     with ray_session(args.ray) as ray:
-        with tqdm(total=0, desc="load", unit="rec", file=sys.stderr) as bar:
+        with Progress(None, desc="load", unit="recording") as bar:
             frames = prepare_frames(
                 args.data,
                 manifest=args.manifest,
@@ -338,11 +332,25 @@ def _eval_on_ray(args: argparse.Namespace) -> dict:
                 cache=args.cache,
                 map_sequences=sequence_map(ray, progress=bar),
             )
-        with tqdm(total=0, desc="eval", unit="frame", file=sys.stderr) as bar:
-            detect = detections_runner(
-                ray, args.ckpt, workers=args.workers, threads=args.threads or 1, progress=bar
+        with (
+            Progress(None, desc="eval", unit="frame") as bar,
+            DetectionsRunner(
+                ray,
+                args.ckpt,
+                runtime=args.runtime,
+                workers=args.workers,
+                threads=args.threads or 1,
+                progress=bar,
+                passes=2 if args.triangulate else 1,
+            ) as detect,
+        ):
+            return run_evaluation(
+                args.ckpt,
+                frames,
+                users=_users(args.users),
+                triangulate=args.triangulate,
+                detect=detect,
             )
-            return run_evaluation(args.ckpt, frames, users=_users(args.users), detect=detect)
 
 
 def _predict(args: argparse.Namespace) -> int:
