@@ -15,10 +15,22 @@ from types import ModuleType
 import pytest
 
 
+#: Idle task workers Ray keeps (default: the CPU count, 2). Every inference actor is a fresh
+#: process that counts towards that limit, so with the default the task workers that already
+#: imported torch (eval's loading) are ended while actors run, and the next command pays the
+#: import again (seconds each on a loaded machine).
+IDLE_WORKERS = 6
+
+
 @pytest.fixture(scope="package")
 def ray_instance() -> Iterator[ModuleType]:
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(
+        num_cpus=2,
+        include_dashboard=False,
+        log_to_driver=False,
+        _system_config={"num_workers_soft_limit": IDLE_WORKERS},
+    )
     try:
         yield ray
     finally:

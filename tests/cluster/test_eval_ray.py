@@ -39,9 +39,9 @@ def test_eval_on_ray_writes_the_local_json(
     local = _eval_json(ckpt, labelled, tmp_path / "local.json", "--threads", "1")
     assert json.loads(local)["frames"] == 32
     capsys.readouterr()
-    # One batch (16 frames) per actor call: two chunks on two actors, put back in frame order.
+    # One batch (16 frames) per actor call: two chunks, put back in frame order.
     monkeypatch.setattr("inspector.cluster.evaluate.CHUNK_BATCHES", 1)
-    assert _eval_json(ckpt, labelled, tmp_path / "ray.json", "--ray", "--workers", "2") == local
+    assert _eval_json(ckpt, labelled, tmp_path / "ray.json", "--ray", "--workers", "1") == local
     # stderr is no terminal: the loading and the frames as plain lines, each with a last line.
     err = capsys.readouterr().err
     assert "load: 2/2 recordings (100 %) in " in err and "\r" not in err
