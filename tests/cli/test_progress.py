@@ -63,6 +63,20 @@ def test_a_resumed_count_and_a_note() -> None:
     assert lines[-1] == "train: 100/100 steps (100 %) in 50.0 s, loss 0.500"
 
 
+def test_a_result_line_goes_to_its_own_stream_between_the_progress_lines() -> None:
+    err, out, clock = io.StringIO(), io.StringIO(), Clock()
+    with Progress(4, desc="score", stream=err, every_pct=50, clock=clock) as bar:
+        bar.update(2)
+        bar.write("seq-0: 2 kept frames", file=out)
+        clock.t += 1.0
+        bar.update(2)
+    assert out.getvalue() == "seq-0: 2 kept frames\n"
+    assert err.getvalue().splitlines() == [
+        "score: 2/4 frames (50 %), 0.0 frames/s",
+        "score: 4/4 frames (100 %) in 1.0 s",
+    ]
+
+
 def test_disabled_and_interrupted_show_nothing_more() -> None:
     out = io.StringIO()
     with Progress(10, desc="x", stream=out, enabled=False) as bar:

@@ -14,7 +14,6 @@ from types import ModuleType
 
 import pytest
 
-
 #: Idle task workers Ray keeps (default: the CPU count, 2). Every inference actor is a fresh
 #: process that counts towards that limit, so with the default the task workers that already
 #: imported torch (eval's loading) are ended while actors run, and the next command pays the

@@ -157,3 +157,12 @@ def test_score_on_ray_refuses_a_predictions_file_of_another_recording(
         "predictions file made for this recording"
     ]
     assert not (tmp_path / "r.sqlite").exists()  # refused before any work
+
+
+def test_score_on_ray_refuses_workers_without_a_network(
+    labelled: list[Path], tmp_path: Path, capsys
+) -> None:
+    argv = ["score", str(labelled[0]), "--no-model", "--ray", "--workers", "2"]
+    assert main([*argv, "--db", str(tmp_path / "r.sqlite")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--pred / --no-model run no network: drop --workers" in err[0]
