@@ -105,10 +105,18 @@ def verify(path: str | Path) -> tuple[int, int]:
         RecordingError: the first damaged chunk or image, naming it.
     """
     with SequenceReader(path) as rd:
-        for ci in range(len(rd.mcap.chunk_indexes)):
-            rd.mcap.chunk_data(ci)
+        chunks = 0
+        for index, _cap in rd.capture_attachments():
+            rd.mcap.attachment(index, check_crc=True)
+        for r in (rd, *(cap for _index, cap in rd.capture_attachments())):
+            for ci in range(len(r.mcap.chunk_indexes)):
+                r.mcap.chunk_data(ci)
+            chunks += len(r.mcap.chunk_indexes)
         images = rd.verify_images()
-        return len(rd.mcap.chunk_indexes), images
+        for topic in rd.captures:
+            if topic.endswith("/image"):
+                images += sum(1 for _ in rd.images(topic))
+        return chunks, images
 
 
 def summarize(path: str | Path) -> RecordingInfo:
@@ -219,7 +227,8 @@ def format_info(info: RecordingInfo) -> str:
             if t.first_ns is not None and t.last_ns is not None
             else "-"
         )
-        lines.append(f"  {t.topic:<{w}}  {t.schema:<{sw}}  {t.count:>7}  {rate:>9}  {span}")
+        where = f"  (attachment {t.attachment})" if t.attachment else ""
+        lines.append(f"  {t.topic:<{w}}  {t.schema:<{sw}}  {t.count:>7}  {rate:>9}  {span}{where}")
     lines.append("")
     lines.append("Cameras")
     if not info.cameras:

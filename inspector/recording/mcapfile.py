@@ -19,12 +19,12 @@ from collections import OrderedDict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, ChunkIndex, Metadata, Schema
+from mcap.records import Attachment, AttachmentIndex, Channel, ChunkIndex, Metadata, Schema
 from mcap.stream_reader import MAGIC_SIZE, StreamReader
 
 from inspector.errors import InputError, RecordingError, TruncatedRecordingError
@@ -98,10 +98,20 @@ class McapFile:
         TruncatedRecordingError: the file ends without footer (its writer was killed).
     """
 
-    def __init__(self, path: str | Path, *, cache_chunks: int = 4, verify_crc: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        cache_chunks: int = 4,
+        verify_crc: bool = True,
+        data: bytes | None = None,
+    ) -> None:
         self.path = Path(path)
         self.verify_crc = bool(verify_crc)
-        if not self.path.exists():
+        if data is not None:
+            # An MCAP file held in memory (an attachment of another file): ``path`` names it.
+            self._fh: BinaryIO = io.BytesIO(data)
+        elif not self.path.exists():
             from inspector.outputs import temporaries_of
 
             left = temporaries_of(self.path)
@@ -112,12 +122,13 @@ class McapFile:
                 else ""
             )
             raise InputError(f"no such file{hint}", path=self.path)
-        if not self.path.is_file():
+        elif not self.path.is_file():
             raise InputError("not a file", path=self.path)
-        try:
-            self._fh = open(self.path, "rb")  # closed in close()
-        except OSError as exc:
-            raise InputError(f"cannot open the file: {exc.strerror}", path=self.path) from None
+        else:
+            try:
+                self._fh = open(self.path, "rb")  # closed in close()
+            except OSError as exc:
+                raise InputError(f"cannot open the file: {exc.strerror}", path=self.path) from None
         try:
             self._open()
         except BaseException:
@@ -173,6 +184,9 @@ class McapFile:
             summary.chunk_indexes, key=lambda c: c.chunk_start_offset
         )
         self.metadata_indexes = list(summary.metadata_indexes)
+        self.attachment_indexes: list[AttachmentIndex] = sorted(
+            summary.attachment_indexes, key=lambda a: a.offset
+        )
         total = self.statistics.message_count if self.statistics else None
         if total and not self.chunk_indexes:
             raise RecordingError(
@@ -233,6 +247,37 @@ class McapFile:
                 )
             out.append(rec)
         return out
+
+    def attachment(self, index: AttachmentIndex, *, check_crc: bool = False) -> Attachment:
+        """The attachment record ``index`` points at; with ``check_crc`` its CRC checked (an
+        attachment that is an MCAP file has its own chunk CRCs, checked as its chunks are read).
+
+        Raises:
+            RecordingError: the index points at another record, the record cannot be read, or
+                its data does not match its CRC (the file was damaged after it was written).
+        """
+        self._fh.seek(index.offset)
+        raw = self._fh.read(index.length)
+        where = f"attachment {index.name!r}"
+        if len(raw) != index.length or len(raw) < _REC_HEAD.size + 4:
+            raise RecordingError(f"{where} is cut short", path=self.path)
+        stored = struct.unpack_from("<I", raw, len(raw) - 4)[0]
+        if check_crc and stored and crc32(raw[_REC_HEAD.size : -4]) != stored:
+            raise RecordingError(
+                f"{where} is corrupt: its CRC does not match (the file was damaged after it "
+                "was written)",
+                path=self.path,
+            )
+        try:
+            rec = next(StreamReader(io.BytesIO(raw), skip_magic=True).records)
+        except (McapError, struct.error, ValueError, EOFError, StopIteration) as exc:
+            raise RecordingError(f"{where} cannot be read ({exc})", path=self.path) from None
+        if not isinstance(rec, Attachment):
+            raise RecordingError(
+                f"attachment index {index.name!r} points at a {type(rec).__name__} record",
+                path=self.path,
+            )
+        return rec
 
     def message_count(self, topic: str) -> int:
         """Number of messages on ``topic`` (from the statistics record when there is one)."""

@@ -8,6 +8,7 @@ memory. Every malformed input raises a `RecordingError` naming the file, topic a
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from collections.abc import Iterator
@@ -23,6 +24,7 @@ from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.message import DecodeError
+from mcap.records import AttachmentIndex
 
 from inspector.errors import InputError, InspectorError, RecordingError
 from inspector.geometry import StereoRig
@@ -30,6 +32,7 @@ from inspector.geometry.transforms import T_from_q_xyzw_t
 
 from . import messages as m
 from . import schema as s
+from .captures import capture_of, open_captures
 from .imagecheck import check_encoded_image
 from .mcapfile import McapFile, MessageLocations, RawMessage
 from .metadata import decode_record
@@ -70,6 +73,7 @@ class TopicInfo:
     count: int
     first_ns: int | None
     last_ns: int | None
+    attachment: str | None = None  # the capture attachment holding it (``calib/tip.mcap``)
 
     @property
     def rate_hz(self) -> float | None:
@@ -97,9 +101,19 @@ class SequenceReader:
         TruncatedRecordingError: the file has no footer (its writer was killed).
     """
 
-    def __init__(self, path: str | Path, *, cache_chunks: int = 4, verify_crc: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        cache_chunks: int = 4,
+        verify_crc: bool = True,
+        data: bytes | None = None,
+    ) -> None:
         self.path = Path(path)
-        self.mcap = McapFile(self.path, cache_chunks=cache_chunks, verify_crc=verify_crc)
+        self._verify_crc = bool(verify_crc)
+        self.mcap = McapFile(self.path, cache_chunks=cache_chunks, verify_crc=verify_crc, data=data)
+        self._captures: dict[str, SequenceReader] | None = None
+        self._capture_files: list[tuple[AttachmentIndex, SequenceReader]] = []
         try:
             self._init()
         except BaseException:
@@ -150,6 +164,8 @@ class SequenceReader:
     # Lifecycle
 
     def close(self) -> None:
+        for _index, cap in self._capture_files:
+            cap.close()
         self.mcap.close()
 
     def __enter__(self) -> SequenceReader:
@@ -200,8 +216,42 @@ class SequenceReader:
     # ---------------------------------------------------------------------------------------
     # Topics
 
+    @property
+    def captures(self) -> dict[str, SequenceReader]:
+        """The calibration captures stored as attachments: topic -> the attachment's reader
+        (kind ``calibration``, named ``FILE#calib/NAME.mcap``); empty for files that hold them
+        as messages (written before 2026-12-18) or hold none."""
+        if self._captures is None:
+            found: dict[str, SequenceReader] = {}
+            self._capture_files = open_captures(self.mcap, verify_crc=self._verify_crc)
+            for _index, cap in self._capture_files:
+                for topic in cap.mcap.topic_channels:
+                    if topic in found:
+                        log.warning(
+                            "%s: %s is in two attachments; reading the first", self.path, topic
+                        )
+                        continue
+                    found[topic] = cap
+            self._captures = found
+        return self._captures
+
+    def capture_attachments(self) -> list[tuple[AttachmentIndex, SequenceReader]]:
+        """Each capture attachment's index record and reader, in file order."""
+        self.captures  # noqa: B018 (opens them)
+        return list(self._capture_files)
+
+    def _capture_reader(self, topic: str) -> SequenceReader | None:
+        """The attachment holding ``topic``, when the file itself has no message on it."""
+        if capture_of(topic) is None or self.mcap.topic_channels.get(topic):
+            return None
+        return self.captures.get(topic)
+
     def has_topic(self, topic: str) -> bool:
-        """True when ``topic`` holds at least one message."""
+        """True when ``topic`` holds at least one message (in the file or a capture
+        attachment)."""
+        cap = self._capture_reader(topic)
+        if cap is not None:
+            return cap.has_topic(topic)
         return self.mcap.message_count(topic) > 0
 
     def topics(self) -> dict[str, TopicInfo]:
@@ -220,10 +270,17 @@ class SequenceReader:
                 first_ns=int(loc.times_ns[0]) if len(loc) else None,
                 last_ns=int(loc.times_ns[-1]) if len(loc) else None,
             )
-        return out
+        for index, cap in self.capture_attachments():
+            for topic, info in cap.topics().items():
+                if topic not in out and self.captures.get(topic) is cap:
+                    out[topic] = dataclasses.replace(info, attachment=index.name)
+        return dict(sorted(out.items()))
 
     def message_times_ns(self, topic: str) -> np.ndarray:
         """(M,) int64 log times of ``topic``'s messages, sorted (from the index, no decoding)."""
+        cap = self._capture_reader(topic)
+        if cap is not None:
+            return cap.message_times_ns(topic)
         return self.mcap.locations(topic).times_ns.copy()
 
     def _require(
@@ -539,6 +596,9 @@ class SequenceReader:
         Raises:
             RecordingError: missing topic, wrong schema, or a non-finite / zero-norm pose.
         """
+        cap = self._capture_reader(topic)
+        if cap is not None:
+            return cap.poses(topic)
         loc = self._require(topic, PoseInFrame.DESCRIPTOR.full_name)
         vals = np.empty((len(loc), 7), dtype=np.float64)
         for k in range(len(loc)):
@@ -564,6 +624,10 @@ class SequenceReader:
         Raises:
             RecordingError: missing topic, not JSON-encoded, or a message is not a JSON object.
         """
+        cap = self._capture_reader(topic)
+        if cap is not None:
+            yield from cap.json_messages(topic, start_ns=start_ns, end_ns=end_ns)
+            return
         loc = self._require(topic, encoding="json")
         lo = 0 if start_ns is None else int(np.searchsorted(loc.times_ns, int(start_ns), "left"))
         hi = len(loc) if end_ns is None else int(np.searchsorted(loc.times_ns, int(end_ns), "left"))
@@ -642,6 +706,10 @@ class SequenceReader:
 
     def images(self, topic: str) -> Iterator[tuple[int, np.ndarray]]:
         """(timestamp_ns, (H, W) uint8) of an image topic (Compressed- or RawImage), in order."""
+        cap = self._capture_reader(topic)
+        if cap is not None:
+            yield from cap.images(topic)
+            return
         loc = self._require_image_topic(topic)
         for k in range(len(loc)):
             raw = self.mcap.message_at(int(loc.chunk[k]), int(loc.offset[k]), topic=topic)

@@ -8,7 +8,8 @@ up to the cut's time: 0 when nothing of it before the cut is missing. A file who
 interleaved in log-time order, in chunks spanning at most a second, loses at most about one second
 of each stream wherever it is cut.
 
-Used by ``bench/truncation.py`` and the tests; reads only our own `McapFile`.
+Used by ``bench/truncation.py`` and the tests; reads only our own `McapFile` (and the capture
+attachments it holds).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .captures import open_captures
 from .mcapfile import McapFile
 from .recover import recover
 
@@ -44,8 +46,15 @@ class CutResult:
 
 
 def _topic_times(f: McapFile) -> dict[str, np.ndarray]:
+    """Log times of every topic, those of the capture attachments included (an attachment is
+    written whole, at the first camera frame: a cut keeps all of it or none)."""
     f.index_topics(f.topic_channels)
-    return {t: f.locations(t).times_ns for t in f.topic_channels}
+    out = {t: f.locations(t).times_ns for t in f.topic_channels}
+    for _index, cap in open_captures(f):
+        with cap:
+            for topic in cap.mcap.topic_channels:
+                out.setdefault(topic, cap.message_times_ns(topic))
+    return out
 
 
 def random_cuts(path: str | Path, n: int, *, seed: int) -> list[int]:

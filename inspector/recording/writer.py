@@ -53,6 +53,13 @@ from . import _signals
 from . import messages as m
 from . import schema as s
 from . import validate as v
+from .captures import (
+    CAPTURE_MEDIA_TYPE,
+    CAPTURE_METADATA,
+    CaptureBuffer,
+    attachment_name,
+    capture_of,
+)
 from .metadata import encode_record, json_default
 from .registry import JsonSchema, missing_fields, schema_for_topic
 
@@ -71,6 +78,9 @@ _IMAGE_KINDS = ("raw", "labelled", "calibration")
 # and by log-time span.
 _NO_CHUNK_LIMIT = 1 << 62
 _MSG_OVERHEAD = 31  # opcode, length, channel id, sequence, log and publish time
+# Channel ids handed out for capture topics (kept in a `CaptureBuffer`): beyond MCAP's uint16
+# channel ids, so they never meet the file's own.
+_CAPTURE_CID0 = 1 << 16
 
 
 class SequenceWriter:
@@ -166,6 +176,14 @@ class SequenceWriter:
         self.image_format = image_format
         self.jpeg_quality = int(jpeg_quality)
         self.sequence_id = str(sequence_id) if sequence_id is not None else str(uuid.uuid4())
+        # Reproducible writers (the simulator) pass their own time.
+        self._created_utc = created_utc or datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+        # Calibration captures of a sequence go to attachments (`captures`), one per capture.
+        self._routes_captures = kind in s.FRAME_KINDS
+        self._capture_buffers: dict[str, CaptureBuffer] = {}
+        self._captures_attached: set[str] = set()
+        self._capture_cids: dict[int, tuple[str, int]] = {}  # our id -> (capture, buffer id)
+        self._capture_meta: dict[str, dict[str, str]] = {}  # CAPTURE_METADATA records written
         self._flush_interval_s = float(flush_interval_s)
         self._chunk_size = int(chunk_size)
         self._max_span_ns = int(float(max_chunk_span_s) * 1e9)
@@ -188,8 +206,7 @@ class SequenceWriter:
                     "kind": kind,
                     "sequence_id": self.sequence_id,
                     "writer": f"hmd-inspector {__version__}",
-                    # Reproducible writers (the simulator) pass their own time.
-                    "created_utc": created_utc or datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+                    "created_utc": self._created_utc,
                 },
             )
         ]
@@ -228,7 +245,7 @@ class SequenceWriter:
         with self._io():
             self._mcap.start(profile="", library=f"hmd-inspector/{__version__}")
             for name, record in records:
-                self._mcap.add_metadata(name, record)
+                self._add_metadata_record(name, record)
             self._fh.flush()
         _signals.register(self)
 
@@ -277,6 +294,7 @@ class SequenceWriter:
                     # A sequence that got no camera frame: its once-only topics at its last
                     # message (a file of other kinds has them at its first).
                     self._ensure_static(max(self._last_frame_ns, self._last_log_ns, 0))
+                    self._attach_captures()
                     self._mcap.finish()
                     self._fh.flush()
                     self._closed = True
@@ -405,6 +423,30 @@ class SequenceWriter:
                     f"topic already holds {name} messages, cannot write {schema_name}", topic=topic
                 )
             return cid
+        capture = capture_of(topic) if self._routes_captures else None
+        if capture is not None:
+            self._check_capture_open(capture, topic)
+            buf = self._capture_buffers.get(capture)
+            if buf is None:
+                buf = CaptureBuffer(
+                    capture,
+                    sequence_id=self.sequence_id,
+                    created_utc=self._created_utc,
+                    metadata=self._capture_meta,
+                )
+                self._capture_buffers[capture] = buf
+            inner = buf.channel(
+                topic,
+                schema_name,
+                schema_encoding,
+                schema_data,
+                message_encoding,
+                dict(channel_metadata or {}),
+            )
+            cid = _CAPTURE_CID0 + len(self._capture_cids)
+            self._capture_cids[cid] = (capture, inner)
+            self._channels[topic] = (cid, schema_name)
+            return cid
         sid = self._schema_id(schema_name, schema_encoding, schema_data)
         cid = self._mcap.register_channel(
             topic=topic,
@@ -428,6 +470,15 @@ class SequenceWriter:
         publish_ns: int | None = None,
         sequence: int = 0,
     ) -> None:
+        routed = self._capture_cids.get(cid)
+        if routed is not None:
+            capture, inner = routed
+            self._check_capture_open(capture, None)
+            self._capture_buffers[capture].add(
+                inner, ts, data, ts if publish_ns is None else publish_ns, sequence
+            )
+            self._messages += 1
+            return
         with self._io():
             if self._chunk_bytes and (
                 max(self._chunk_hi, ts) - min(self._chunk_lo, ts) > self._max_span_ns
@@ -449,6 +500,41 @@ class SequenceWriter:
             self._last_log_ns = max(self._last_log_ns, ts)
             if self._chunk_bytes > self._chunk_size:
                 self._flush_chunk()
+
+    def _add_metadata_record(self, name: str, record: dict[str, str]) -> None:
+        self._mcap.add_metadata(name, record)
+        if name in CAPTURE_METADATA:
+            self._capture_meta[name] = record
+
+    def _check_capture_open(self, capture: str, topic: str | None) -> None:
+        if capture in self._captures_attached:
+            raise self._err(
+                f"the {capture} calibration capture continues after the first camera frame, "
+                f"but it was attached ({attachment_name(capture)}) at that frame: write a "
+                "capture's messages all before the sequence's frames or all after them",
+                topic=topic,
+            )
+
+    def _attach_captures(self) -> None:
+        """Writes the captures collected so far as attachments (at the first camera frame:
+        the captures made before the sequence; at close: those made after it)."""
+        for capture, buf in list(self._capture_buffers.items()):
+            if not buf.messages:
+                continue
+            data = buf.finish()
+            t0 = int(buf.first_ns or 0)
+            with self._io():
+                self._mcap.add_attachment(
+                    create_time=t0,
+                    log_time=t0,
+                    name=attachment_name(capture),
+                    media_type=CAPTURE_MEDIA_TYPE,
+                    data=data,
+                )
+                self._fh.flush()
+            del self._capture_buffers[capture]
+            self._captures_attached.add(capture)
+            log.debug("attached %s (%d messages)", attachment_name(capture), buf.messages)
 
     def _flush_chunk(self) -> None:
         self._mcap.flush()  # finishes the chunk in progress and flushes the stream
@@ -544,6 +630,7 @@ class SequenceWriter:
         b0, b1 = d0.SerializeToString(), d1.SerializeToString()
         with _signals.busy():
             self._check_open(s.TOPIC_CAM0_IMAGE)
+            self._attach_captures()
             self._ensure_static(ts)
             c0 = self._proto_channel(s.TOPIC_CAM0_IMAGE, cls)
             c1 = self._proto_channel(s.TOPIC_CAM1_IMAGE, cls)
@@ -714,7 +801,7 @@ class SequenceWriter:
         encoded = self._encode_meta(name, record)
         with _signals.busy(), self._io():
             self._check_open()
-            self._mcap.add_metadata(name, encoded)
+            self._add_metadata_record(name, encoded)
             self._fh.flush()
 
     # ---------------------------------------------------------------------------------------
@@ -746,6 +833,7 @@ class SequenceWriter:
         self._check_open()
         src = getattr(reader, "mcap", reader)
         wanted = None if topics is None else set(topics)
+        n = self._copy_captures(reader, wanted)
         skip = self._owned_topics()
         cmap: dict[int, int] = {}
         for cid, ch in sorted(src.channels.items()):
@@ -765,13 +853,14 @@ class SequenceWriter:
             with _signals.busy():
                 self._ensure_static(int(stats.message_start_time) if stats else 0)
         cam0 = {cid for cid, ch in src.channels.items() if ch.topic == s.TOPIC_CAM0_IMAGE}
-        n = 0
         for msg in src.iter_time_order(set(cmap)) if cmap else ():
             while nxt is not None and nxt[0] < msg.log_time:
                 nxt[1](self)
                 nxt = next(pending, None)
             with _signals.busy():
                 self._check_open()
+                if msg.channel_id in cam0:
+                    self._attach_captures()
                 if msg.channel_id in cam0 and not self._static_written:
                     self._ensure_static(msg.log_time)
                 self._add(
@@ -787,6 +876,44 @@ class SequenceWriter:
             nxt = next(pending, None)
         return n
 
+    def _copy_captures(self, reader: Any, wanted: set[str] | None) -> int:
+        """Copies the capture attachments of ``reader`` (a `SequenceReader`) holding wanted
+        topics: byte for byte when all of a capture is wanted and this file attaches captures,
+        else their messages (into this writer's own captures, or as messages of a file of
+        another kind). Returns the number of messages."""
+        n = 0
+        attachments = getattr(reader, "capture_attachments", None)
+        for index, cap in attachments() if attachments is not None else ():
+            own = set(cap.mcap.topic_channels)
+            picked = own if wanted is None else own & wanted
+            if not picked:
+                continue
+            capture = capture_of(sorted(own)[0]) or ""
+            whole = (
+                picked == own
+                and self._routes_captures
+                and all(capture_of(t) == capture for t in own)
+                and capture not in self._capture_buffers
+                and capture not in self._captures_attached
+            )
+            if not whole:
+                n += self.copy_messages(cap, topics=sorted(picked))
+                continue
+            rec = reader.mcap.attachment(index)
+            with _signals.busy(), self._io():
+                self._check_open()
+                self._mcap.add_attachment(
+                    create_time=rec.create_time,
+                    log_time=rec.log_time,
+                    name=rec.name,
+                    media_type=rec.media_type,
+                    data=rec.data,
+                )
+                self._fh.flush()
+            self._captures_attached.add(capture)
+            n += sum(cap.mcap.message_count(t) for t in own)
+        return n
+
     def copy_metadata(self, reader: Any, names: Iterable[str] | None = None) -> list[str]:
         """Copies metadata records of another recording (never ``hmd_inspector``; never
         ``calibration`` when this writer has its own rig). Returns the names copied."""
@@ -800,7 +927,7 @@ class SequenceWriter:
                 continue
             with _signals.busy(), self._io():
                 self._check_open()
-                self._mcap.add_metadata(rec.name, dict(rec.metadata))
+                self._add_metadata_record(rec.name, dict(rec.metadata))
             done.append(rec.name)
         with self._io():
             self._fh.flush()

@@ -65,3 +65,40 @@ def write_sample(
             )
         w.write_json("/vicon/status", T0_NS, {"subject": "headset", "tracked": True})
     return path
+
+
+def write_old_layout(src: Path, dst: Path) -> None:
+    """Rewrites ``src`` in the layout of writers before 2026-12-18: the calibration captures
+    (held as attachments by today's writer) as ordinary messages of the file, every message in
+    log-time order, no attachment."""
+    from mcap.writer import CompressionType
+    from mcap.writer import Writer as McapWriter
+
+    from inspector.recording import SequenceReader
+
+    with SequenceReader(src) as r, open(dst, "wb") as fh:
+        w = McapWriter(fh, compression=CompressionType.NONE)
+        w.start(profile="", library="hmd-inspector/0.1.0")
+        for rec in r.mcap.metadata_records():
+            w.add_metadata(rec.name, dict(rec.metadata))
+        files = [r.mcap, *(cap.mcap for _index, cap in r.capture_attachments())]
+        msgs = []
+        for k, f in enumerate(files):
+            ids = {}
+            for cid, ch in sorted(f.channels.items()):
+                sch = f.schemas[ch.schema_id]
+                sid = w.register_schema(name=sch.name, encoding=sch.encoding, data=sch.data)
+                ids[cid] = w.register_channel(
+                    topic=ch.topic, message_encoding=ch.message_encoding, schema_id=sid
+                )
+            for n, msg in enumerate(f.iter_time_order()):
+                msgs.append((msg.log_time, k, n, ids[msg.channel_id], msg))
+        for t, _k, _n, cid, msg in sorted(msgs, key=lambda m: m[:3]):
+            w.add_message(
+                channel_id=cid,
+                log_time=t,
+                data=bytes(msg.data),
+                publish_time=msg.publish_time,
+                sequence=msg.sequence,
+            )
+        w.finish()

@@ -2,10 +2,9 @@
 
 Rerun's loader (and Foxglove) put every message on a timeline of its MCAP log time. The
 once-only topics (``/cam*/calibration``, ``/tf_static``) are logged at the first camera frame,
-so a sequence without calibration captures (the committed sample; a labelled copy without
-``/calib/*``) spans the sequence only. The calibration captures themselves precede the sequence
-by tens of seconds in a raw capture: excluding ``/calib/*`` (Rerun's ``exclude_topic_regex``,
-``rerun mcap convert -n '^/calib/'``) gives the sequence's own timeline.
+and the calibration captures (``/calib/*``, recorded tens of seconds before the sequence) are
+MCAP attachments, not messages: the timeline of a raw capture, or of a labelled file, is the
+sequence (its frames and the 0.2 s of Vicon and IMU around them).
 """
 
 from __future__ import annotations
@@ -93,14 +92,53 @@ def test_rerun_timeline_spans_the_sequence(tmp_path: Path) -> None:
     assert (img_hi - img_lo) / (last - first) > 0.75
 
 
-def test_calibration_captures_excluded_by_topic(tmp_path: Path) -> None:
-    """A raw capture's calibration captures come first; Rerun's topic filter leaves them out."""
+def test_capture_timeline_spans_the_sequence(tmp_path: Path) -> None:
+    """A raw capture's calibration captures are attachments: Rerun's timeline is the sequence,
+    the captures arrive as static attachment data, and our reader keeps their real times."""
     path = tmp_path / "capture.mcap"
     _write_capture(path, calibration_captures=True)
     ranges = _log_time_ranges(path)
+    assert not any(e.startswith("/calib/") for e in ranges)
     first = min(lo for lo, _ in ranges.values())
-    assert first == T0_NS - int(CALIB_LEAD_S * 1e9)  # all of them, on one timeline
-    assert ranges["/cam0/calibration"] == (T0_NS, T0_NS)  # not at the captures' start
-    seq = _log_time_ranges(path, exclude_topic_regex=["^/calib/"])
-    assert not any(e.startswith("/calib/") for e in seq)
-    assert min(lo for lo, _ in seq.values()) == T0_NS - VICON_LEAD_NS
+    last = max(hi for _, hi in ranges.values())
+    assert (first, last) == (T0_NS - VICON_LEAD_NS, T0_NS + (FRAMES - 1) * FRAME_NS)
+    img_lo, img_hi = ranges["/cam0/image"]
+    assert (img_hi - img_lo) / (last - first) > 0.75
+    assert _attachment_names(path) == ["calib/tip.mcap"]
+    t_cal = T0_NS - int(CALIB_LEAD_S * 1e9)
+    with SequenceReader(path) as r:
+        times, T = r.poses(s.TOPIC_TIP_TIP)
+        assert times.tolist() == [t_cal + k * 50_000_000 for k in range(200)]
+        np.testing.assert_allclose(T[3], pose(4), atol=1e-12)
+        info = r.topics()[s.TOPIC_TIP_CONTROLLER]
+        assert (info.count, info.first_ns, info.attachment) == (200, t_cal, "calib/tip.mcap")
+        assert r.mcap.statistics.message_start_time == T0_NS - VICON_LEAD_NS
+
+
+def _attachment_names(path: Path) -> list[str]:
+    """The attachments Rerun's MCAP loader finds (static, under ``/__mcap_attachments``)."""
+    from rerun.chunk import McapReader
+
+    names = []
+    for chunk in McapReader(path, timeline_type="timestamp_ns").stream():
+        if chunk.entity_path == "/__mcap_attachments":
+            assert chunk.is_static
+            meta = chunk.to_record_batch().column("metadata").to_pylist()
+            names.extend(str(x) for x in meta)
+    return [n for n in ("calib/handeye.mcap", "calib/tip.mcap") if any(n in x for x in names)]
+
+
+def test_a_simulated_capture_opens_on_its_sequence(shared_capture: Path) -> None:
+    """The simulator's raw capture (hand-eye and tip captures 40-50 s before the sequence):
+    Rerun's timeline is the sequence and the 0.2 s of Vicon and IMU either side."""
+    ranges = _log_time_ranges(shared_capture)
+    first = min(lo for lo, _ in ranges.values())
+    last = max(hi for _, hi in ranges.values())
+    img_lo, img_hi = ranges["/cam0/image"]
+    # 0.2 s, plus the Vicon clock's offset from the camera clock (tens of ms)
+    assert img_lo - first <= 400_000_000 and last - img_hi <= 400_000_000
+    assert (img_hi - img_lo) / (last - first) > 0.8
+    assert _attachment_names(shared_capture) == ["calib/handeye.mcap", "calib/tip.mcap"]
+    with SequenceReader(shared_capture) as r:
+        assert r.topics()[s.TOPIC_HANDEYE_IMAGE].count == 20
+        assert r.topics()[s.TOPIC_HANDEYE_IMAGE].last_ns < img_lo - 10**10  # its real times
