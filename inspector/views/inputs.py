@@ -36,11 +36,15 @@ class PredictionSource:
         name: display name (the model name, unique among the sources of a view).
         variant: model variant ("2d", "3d", "stereo3d", ...).
         metadata: the file's ``prediction`` metadata record.
+        orientation: the file gives the tip's orientation on some frame; False for a variant
+            that predicts none (and a track of one without IMU): the views say "not predicted
+            by this variant" where its orientation errors would be.
     """
 
     name: str
     variant: str = ""
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    orientation: bool = True
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from rerun.encodings import EntityPathLike
 
 from .inputs import PredictionSource
 from .rerun_log import CAMERAS
+from .rerun_static import ORIENTATION_TEXT
 from .style import prediction_style
 
 __all__ = ["default_blueprint"]
@@ -82,11 +83,23 @@ def default_blueprint(
         contents=["world/**"],
         name="3D (Vicon frame)",
     )
+    # Orientation: the error series, or where no source gives one the words saying so (an
+    # empty plot reads as a bug); mixed sources get both.
+    unoriented = [src for src in sources if not src.orientation]
+    orientation: list[rrb.View] = []
+    if len(unoriented) < len(sources) or not sources:
+        orientation += [
+            rrb.TimeSeriesView(origin="metrics/orient_err_deg", name="orientation error (deg)"),
+            rrb.TimeSeriesView(origin="metrics/ypr_err_rad", name="yaw / pitch / roll error (rad)"),
+        ]
+    if unoriented:
+        orientation.append(
+            rrb.TextDocumentView(origin=ORIENTATION_TEXT, name="orientation: not predicted")
+        )
     series = rrb.Tabs(
         rrb.TimeSeriesView(origin="metrics/error_3d_mm", name="3D error (mm)"),
         rrb.TimeSeriesView(origin="metrics/uv_err_px", name="uv error (px)"),
-        rrb.TimeSeriesView(origin="metrics/orient_err_deg", name="orientation error (deg)"),
-        rrb.TimeSeriesView(origin="metrics/ypr_err_rad", name="yaw / pitch / roll error (rad)"),
+        *orientation,
         rrb.TimeSeriesView(origin="metrics/score", name="score"),
         rrb.TimeSeriesView(origin="metrics/stereo", name="stereo consistency"),
         rrb.TimeSeriesView(origin="metrics/track_sigma_mm", name="track uncertainty (mm)"),

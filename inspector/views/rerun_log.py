@@ -50,7 +50,13 @@ from inspector.geometry.transforms import q_xyzw_from_R, se3_apply
 from .inputs import FrameInput, PredictionSource, SequenceInfo
 from .overlays import HAND_CUBE_CORNERS_TIP, cube_edge_indices
 from .rerun_columns import FrameBlock
-from .rerun_static import calibration_markdown, log_series_styles, sequence_markdown
+from .rerun_static import (
+    ORIENTATION_TEXT,
+    calibration_markdown,
+    log_series_styles,
+    orientation_markdown,
+    sequence_markdown,
+)
 from .scene import (
     FrameScene,
     Overlay2D,
@@ -267,6 +273,13 @@ class SequenceLogger:
             ),
             static=True,
         )
+        unoriented = [src for src in self.sources if not src.orientation]
+        if unoriented:
+            rec.log(
+                ORIENTATION_TEXT,
+                rr.TextDocument(orientation_markdown(unoriented), media_type=rr.MediaType.MARKDOWN),
+                static=True,
+            )
         rec.log(
             "info/sequence",
             rr.TextDocument(

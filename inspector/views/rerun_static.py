@@ -12,9 +12,20 @@ from inspector.geometry.camera import PinholeCamera
 from inspector.geometry.rig import StereoRig
 
 from .inputs import PredictionSource, SequenceInfo
+from .safe_text import escape
 from .style import LayerStyle
+from .summary import NOT_PREDICTED
 
-__all__ = ["calibration_markdown", "log_series_styles", "sequence_markdown"]
+__all__ = [
+    "ORIENTATION_TEXT",
+    "calibration_markdown",
+    "log_series_styles",
+    "orientation_markdown",
+    "sequence_markdown",
+]
+
+#: The text entity shown in the orientation panels' place for sources without orientation.
+ORIENTATION_TEXT = "info/orientation"
 
 CAMERAS = ("cam0", "cam1")
 
@@ -88,6 +99,15 @@ def sequence_markdown(info: SequenceInfo | None, sources: Sequence[PredictionSou
         lines.append(f"- predictions **{s.name}** ({s.variant}): {meta}")
     for name, record in info.extra.items():
         lines += ["", f"## {name}", "", "```json", json.dumps(record, indent=1)[:4000], "```"]
+    return "\n".join(lines)
+
+
+def orientation_markdown(sources: Sequence[PredictionSource]) -> str:
+    """The text in the orientation panels' place: which sources give no orientation."""
+    lines = ["# Orientation error", ""]
+    for src in sources:
+        variant = f" (variant {escape(src.variant)})" if src.variant else ""
+        lines.append(f"- **{escape(src.name)}**{variant}: {NOT_PREDICTED}")
     return "\n".join(lines)
 
 

@@ -63,6 +63,23 @@ class _Reader(Protocol):  # the part of SequenceReader used here
         self, *, start_ns: int | None = None, end_ns: int | None = None
     ) -> Iterator[PredictionFrame]: ...
     def prediction_at(self, timestamp_ns: int) -> PredictionFrame | None: ...
+    def json_messages(
+        self, topic: str, *, start_ns: int | None = ..., end_ns: int | None = ...
+    ) -> Iterator[tuple[int, dict[str, Any]]]: ...
+
+
+def _gives_orientation(pred: _Reader) -> bool:
+    """True when some frame of a predictions file has the tip's orientation (a pass over the
+    raw JSON, no validation: about 10 µs a frame)."""
+    for _ts, obj in pred.json_messages(s.TOPIC_PRED_FRAME):
+        if obj.get("q_cam0_tip_xyzw") is not None:
+            return True
+        dets = obj.get("detections")
+        if isinstance(dets, list) and any(
+            isinstance(d, dict) and d.get("q_cam0_tip_xyzw") is not None for d in dets
+        ):
+            return True
+    return False
 
 
 def parse_frame_range(text: str | None, num_frames: int) -> tuple[int, int]:
@@ -167,7 +184,12 @@ class SequenceSource:
         while name in names:  # two files of one model: "model", "model #2" (distinct entities)
             k += 1
             name = f"{base} #{k}"
-        return PredictionSource(name=name, variant=str(meta.get("variant", "")), metadata=meta)
+        return PredictionSource(
+            name=name,
+            variant=str(meta.get("variant", "")),
+            metadata=meta,
+            orientation=_gives_orientation(pred),
+        )
 
     @staticmethod
     def _handeye(meta: dict[str, dict[str, Any]]) -> np.ndarray | None:

@@ -317,3 +317,62 @@ def test_two_prediction_files_of_one_model(
     assert main([*args, "--save", str(out)]) == 0
     r = Rrd(out)
     assert {f"/cam0/{PRED}/box", f"/cam0/{PRED}_2/box"} <= r.entities
+
+
+def _blueprint_views(path: Path) -> dict[str, tuple[str, str]]:
+    """The blueprint's views read back from the .rrd: display name -> (class, origin)."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    table = reader.stream(store=reader.blueprints()[0]).collect().reader("blueprint")
+    table = table.to_arrow_table()
+
+    def last(col: str) -> str | None:
+        if col not in table.column_names:
+            return None
+        vals = [v for v in table.column(col).to_pylist() if v is not None]
+        return str(vals[-1][0]) if vals else None
+
+    views = {c.split(":", 1)[0] for c in table.column_names if c.startswith("/view/")}
+    out = {}
+    for v in views:
+        name = last(f"{v}:ViewBlueprint:display_name")
+        if name is not None:
+            cls = last(f"{v}:ViewBlueprint:class_identifier") or ""
+            out[name] = (cls, last(f"{v}:ViewBlueprint:space_origin") or "")
+    return out
+
+
+def test_orientation_panel_says_not_predicted(rrd: Rrd, tmp_path: Path) -> None:
+    """The fixture's variant (stereo3d) predicts no orientation: its panel says so, in words."""
+    text = rrd.static_value("/info/orientation:TextDocument:text")[0]
+    assert "not predicted by this variant" in text and "stereo3d" in text
+    out = tmp_path / "again.rrd"  # the fixture's file is read by the Rrd; its blueprint here
+    s = write_sequence(tmp_path, 3)
+    assert main(["view", str(s.path), "--pred", str(s.pred), "--save", str(out)]) == 0
+    views = _blueprint_views(out)
+    assert views["orientation: not predicted"] == ("TextDocument", "info/orientation")
+    assert not any(origin.startswith("metrics/orient") for _, origin in views.values())
+    assert "orientation error (deg)" not in views
+
+
+def test_orientation_panel_plots_a_variant_with_orientation(tmp_path: Path) -> None:
+    s = write_sequence(tmp_path, 3)
+    from inspector.recording import SequenceWriter
+
+    oriented = tmp_path / "seq.pred-oriented.mcap"
+    with SequenceReader(s.pred) as r:
+        meta = {**r.metadata["prediction"], "model": "oriented", "variant": "stereo6d-quat"}
+        with SequenceWriter(
+            oriented, kind="predictions", metadata={"prediction": meta}, sequence_id=s.sequence_id
+        ) as w:
+            for ts, rec in r.json_messages("/pred/frame"):
+                q = {"q_cam0_tip_xyzw": [0.0, 0.0, 0.0, 1.0]}
+                dets = [{**d, **q} for d in rec["detections"]]
+                w.write_json("/pred/frame", ts, {**rec, **q, "detections": dets})
+    out = tmp_path / "o.rrd"
+    assert main(["view", str(s.path), "--pred", str(oriented), "--save", str(out)]) == 0
+    views = _blueprint_views(out)
+    assert views["orientation error (deg)"] == ("TimeSeries", "metrics/orient_err_deg")
+    assert "orientation: not predicted" not in views
+    assert "/info/orientation" not in Rrd(out).entities
