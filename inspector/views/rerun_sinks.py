@@ -9,6 +9,7 @@ stream to that proxy.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import logging
 import os
 import shutil
@@ -16,7 +17,9 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
@@ -183,10 +186,45 @@ def launch_web_viewer(
     ]
     log.debug("starting %s", " ".join(cmd))
     # Its own session: Ctrl-C in the terminal reaches us, and close() stops the whole group.
+    # Every way out of our process stops it too: leaving the `with` block (an exception,
+    # Ctrl-C) closes it, and the kernel ends it when we end in any other way (SIGTERM's
+    # default action, SIGKILL, a crash, a signal between this line and the caller's `with`).
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        cmd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_ends_with_this_process(),
     )
     return LaunchingWebViewer(host, web_port, grpc_port, proc)
+
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _ends_with_this_process() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that asks Linux to send the child SIGTERM when this process ends.
+
+    Linux ties the request to the thread that starts the child, so it is made only from the
+    main thread (the CLI's), whose end is the process's; elsewhere (and off Linux) None: the
+    child then stops only through `WebViewer.close`.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):  # pragma: no cover - glibc and musl both have it
+        return None
+    parent = os.getpid()
+
+    def preexec() -> None:
+        prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent:  # we ended before the request was made
+            os._exit(1)
+
+    return preexec
 
 
 def start_web_viewer(
