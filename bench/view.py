@@ -16,6 +16,12 @@ with the real ``SequenceWriter``.
 
     python bench/view.py                # prints the figures
     python bench/view.py --record       # and appends them to bench/RESULTS.md
+    python bench/view.py --before SRC --repeat 3 --long 0   # + CPU per frame against SRC
+
+``--before SRC`` (a source tree of an earlier version, e.g. ``git archive REV inspector model |
+tar -x -C SRC``) runs the same view with that tree's ``inspector`` first on ``sys.path``,
+interleaved with this tree's (before, after, before, after, ...), and prints the median CPU
+time per frame of each and their ratio: both measured in the same run, on the same inputs.
 """
 
 from __future__ import annotations
@@ -149,9 +155,32 @@ def _run(code: str) -> tuple[float, float, float]:
     return float(dt), float(dc), int(rss_kb) / 1024.0
 
 
-def view(seq: Path, pred: Path, rrd: Path) -> tuple[float, float, float]:
-    argv = ["view", str(seq), "--pred", str(pred), "--save", str(rrd)]
-    return _run(_CHILD.format(root=str(ROOT), argv=argv))
+#: Extra ``inspector view`` arguments of every run (``--image-format``).
+VIEW_ARGS: list[str] = []
+
+
+def view(seq: Path, pred: Path, rrd: Path, *, src: Path = ROOT) -> tuple[float, float, float]:
+    argv = ["view", str(seq), "--pred", str(pred), "--save", str(rrd), *VIEW_ARGS]
+    return _run(_CHILD.format(root=str(src), argv=argv))
+
+
+def before_after(seq: Path, pred: Path, rrd: Path, n: int, before: Path, repeat: int) -> list[str]:
+    """Interleaved runs of an earlier tree and this one: CPU ms per frame, median of each."""
+    cpu: dict[str, list[float]] = {"before": [], "after": []}
+    for _ in range(repeat):
+        for name, src in (("before", before), ("after", ROOT)):
+            _, c, _ = view(seq, pred, rrd, src=src)
+            rrd.unlink()
+            cpu[name].append(c / n * 1000)
+    b, a = float(np.median(cpu["before"])), float(np.median(cpu["after"]))
+    shown = " ".join(VIEW_ARGS) or "images as stored"
+    runs = ", ".join(f"{x:.1f}/{y:.1f}" for x, y in zip(cpu["before"], cpu["after"], strict=True))
+    return [
+        f"- before/after, interleaved x{repeat} ({n} frames, {shown}, CPU ms per frame, "
+        f"before/after: "
+        f"{runs}): median **{b:.1f} ms before, {a:.1f} ms after = {b / a:.2f}x** "
+        f"({1000 / a / 30:.2f}x real time per core after; goal 10x = 3.3 ms a frame)",
+    ]
 
 
 def main() -> int:
@@ -161,7 +190,19 @@ def main() -> int:
     ap.add_argument("--base-frames", type=int, default=30, help="simulated frames to tile")
     ap.add_argument("--dir", type=Path, default=None, help="keep inputs here (default: temp)")
     ap.add_argument("--record", action="store_true", help="append the figures to RESULTS.md")
+    ap.add_argument(
+        "--before", type=Path, default=None, help="source tree of an earlier version to compare"
+    )
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved runs with --before")
+    ap.add_argument(
+        "--image-format",
+        default=None,
+        help="the view's --image-format (default: its own, images as stored; jpeg: what "
+        "--web sends)",
+    )
     args = ap.parse_args()
+    if args.image_format:
+        VIEW_ARGS[:] = ["--image-format", args.image_format]
 
     tmp = None
     if args.dir is None:
@@ -172,7 +213,7 @@ def main() -> int:
         folder.mkdir(parents=True, exist_ok=True)
     base = make_base(folder, args.base_frames, seed=1)
     paths = {}
-    for n in (args.frames, args.long):
+    for n in (args.frames, args.long) if args.long else (args.frames,):
         seq, pred = folder / f"seq_{n}.mcap", folder / f"seq_{n}.pred-noisy.mcap"
         tile(base, seq, pred, n)
         paths[n] = (seq, pred)
@@ -184,24 +225,36 @@ def main() -> int:
     t_view, c_view, rss_short = view(seq, pred, folder / "short.rrd")
     rrd_mb = (folder / "short.rrd").stat().st_size / 2**20
     (folder / "short.rrd").unlink()
-    t_long, c_long, rss_long = view(*paths[args.long], folder / "long.rrd")
-    (folder / "long.rrd").unlink()
+    lines = []
+    if args.before is not None:
+        lines += before_after(seq, pred, folder / "ba.rrd", n, args.before, args.repeat)
+    if args.long:
+        t_long, c_long, rss_long = view(*paths[args.long], folder / "long.rrd")
+        (folder / "long.rrd").unlink()
+    else:
+        t_long = c_long = float("nan")
+        rss_long = rss_short
     ratio = rss_long / rss_short
-    lines = [
-        f"- throughput, {n} frames + 1 prediction file -> .rrd (images as stored, lossless): "
+    images = " ".join(VIEW_ARGS) or "images as stored, lossless"
+    lines += [
+        f"- throughput, {n} frames + 1 prediction file -> .rrd ({images}): "
         f"wall {t_view:.1f} s = {n / t_view:.1f} frames/s = **{n / t_view / 30:.2f}x real time** "
         f"(30 fps); CPU {c_view:.1f} s = {n / c_view:.1f} frames per CPU-second = "
         f"**{n / c_view / 30:.2f}x real time per core**; .rrd {rrd_mb:.0f} MiB",
         f"- baseline in the same run, reading + decoding the frames only (SequenceReader): "
         f"wall {n / t_decode:.1f} frames/s, CPU {n / c_decode:.1f} frames per CPU-second; "
         f"view / decode-only CPU cost: {c_view / c_decode:.2f}x",
-        f"- {args.long} frames: wall {t_long:.1f} s ({args.long / t_long:.1f} frames/s), "
-        f"CPU {c_long:.1f} s ({args.long / c_long:.1f} frames per CPU-second)",
-        f"- peak RSS: {rss_short:.0f} MiB for {n} frames, {rss_long:.0f} MiB for {args.long} "
-        f"frames: **ratio {ratio:.2f}** (target <= 1.3); decode-only pass {rss_decode:.0f} MiB",
         f"- machine load average at the start: {load:.1f} on {os.cpu_count()} cores (shared "
         "with other jobs: wall-clock rates understate the CPU rates)",
     ]
+    if args.long:
+        lines[-1:-1] = [
+            f"- {args.long} frames: wall {t_long:.1f} s ({args.long / t_long:.1f} frames/s), "
+            f"CPU {c_long:.1f} s ({args.long / c_long:.1f} frames per CPU-second)",
+            f"- peak RSS: {rss_short:.0f} MiB for {n} frames, {rss_long:.0f} MiB for "
+            f"{args.long} frames: **ratio {ratio:.2f}** (target <= 1.3); decode-only pass "
+            f"{rss_decode:.0f} MiB",
+        ]
     print("\n".join(lines))
     if args.record:
         machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}"

@@ -9,14 +9,26 @@ nothing, so an overlay disappears instead of lingering at its last value).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import rerun as rr
 
 __all__ = ["FrameBlock"]
+
+_Converted = tuple[str, rr.ComponentDescriptor, pa.Array]
+
+
+def _converted(batches: Iterable[Any]) -> list[_Converted]:
+    """(component name, descriptor, arrow array) of each batch."""
+    out = []
+    for batch in batches:
+        desc = batch.component_descriptor()
+        out.append((desc.component, desc, batch.as_arrow_array()))
+    return out
 
 
 @dataclass
@@ -64,6 +76,9 @@ class FrameBlock:
         self.frames: list[int] = []
         self.times_ns: list[int] = []
         self.entities: dict[str, _Entity] = {}
+        # Conversions of what is added again and again (an entity's style, a constant shape),
+        # by identity; the object is kept so that its id is not reused.
+        self._converted: dict[int, tuple[object, list[_Converted]]] = {}
 
     @property
     def full(self) -> bool:
@@ -83,6 +98,7 @@ class FrameBlock:
         archetype: rr.AsComponents,
         *,
         extra: Sequence[rr.DescribedComponentBatch] = (),
+        constant: bool = False,
     ) -> None:
         """Adds an archetype to the current frame's row of ``path``.
 
@@ -92,19 +108,31 @@ class FrameBlock:
             extra: more component batches for the same row (an entity's constant style: sent
                 with its data, in the same chunk, rather than as a static chunk of its own: a
                 live viewer takes in one message per entity instead of two); the archetype's
-                own components win over them.
+                own components win over them. Converted once per sequence object (pass the same
+                one each frame).
+            constant: the archetype is the same object every frame and never changes (the
+                headset's body): converted once.
         """
         if not self.frames:
             raise RuntimeError("start_frame() first")
         ent = self.entities.setdefault(path, _Entity())
         row = ent.rows.setdefault(len(self.frames) - 1, {})
-        for batch in [*extra, *archetype.as_component_batches()]:
-            desc = batch.component_descriptor()
-            key = desc.component
-            arr = batch.as_arrow_array()
+        own = (
+            self._convert(archetype, archetype.as_component_batches)
+            if constant
+            else _converted(archetype.as_component_batches())
+        )
+        for key, desc, arr in [*(self._convert(extra, lambda: extra) if extra else []), *own]:
             ent.descriptors.setdefault(key, desc)
             ent.types.setdefault(key, arr.type)
             row[key] = arr
+
+    def _convert(self, obj: object, batches: Callable[[], Iterable[Any]]) -> list[_Converted]:
+        hit = self._converted.get(id(obj))
+        if hit is None or hit[0] is not obj:
+            hit = (obj, _converted(batches()))
+            self._converted[id(obj)] = hit
+        return hit[1]
 
     def flush(self) -> None:
         """Sends the buffered rows (one ``send_columns`` per entity) and empties the block."""

@@ -106,6 +106,10 @@ _SCALAR_BATCH = 256
 _IMAGE_BLOCK_FRAMES = 32
 _BLOCK_FRAMES = 256
 _RECT_JPEG_QUALITY = 85
+# The axes drawn at the headset, the labelled tip and a predicted tip: made once, not per frame.
+_AXES_HEADSET = rr.TransformAxes3D(0.08)
+_AXES_TIP = rr.TransformAxes3D(0.05)
+_AXES_PRED_TIP = rr.TransformAxes3D(0.03)
 
 
 def _media_type(data: bytes) -> str:
@@ -299,9 +303,10 @@ class SequenceLogger:
     # ------------------------------------------------------------------------------------
     # Per frame
 
-    def _log(self, path: str, entity: rr.AsComponents) -> None:
-        """Per-frame data, sent in columns per block (absent next frame = drawn no more)."""
-        self._block.add(path, entity, extra=self._styles.get(path, ()))
+    def _log(self, path: str, entity: rr.AsComponents, *, constant: bool = False) -> None:
+        """Per-frame data, sent in columns per block (absent next frame = drawn no more);
+        ``constant``: the same unchanged object every frame (converted once)."""
+        self._block.add(path, entity, extra=self._styles.get(path, ()), constant=constant)
 
     def _log_image(self, path: str, entity: rr.AsComponents) -> None:
         self._image_block.add(path, entity)
@@ -498,18 +503,18 @@ class SequenceLogger:
             self._log_now(
                 "world/headset", rr.Transform3D(translation=t, quaternion=rr.Quaternion(xyzw=q))
             )
-            self._log_now("world/headset", rr.TransformAxes3D(0.08))
-            self._log("world/headset/body", self._headset_body)
+            self._log_now("world/headset", _AXES_HEADSET)
+            self._log("world/headset/body", self._headset_body, constant=True)
         gt_world = None
         if frame.T_cam0_tip is not None:
             t, q = rerun_from_T(frame.T_cam0_tip)
             self._log_now(
                 "world/cam0/tip", rr.Transform3D(translation=t, quaternion=rr.Quaternion(xyzw=q))
             )
-            self._log_now("world/cam0/tip", rr.TransformAxes3D(0.05))
+            self._log_now("world/cam0/tip", _AXES_TIP)
             # Logged per frame (12 segments) so that it is cleared with the tip frame when a
             # frame has no label, rather than left drawn at cam0.
-            self._log("world/cam0/tip/hand_cube", self._hand_cube)
+            self._log("world/cam0/tip/hand_cube", self._hand_cube, constant=True)
             self._styled(
                 "world/cam0/gt_tip",
                 rr.Points3D,
@@ -538,7 +543,7 @@ class SequenceLogger:
                         f"{base}/tip_frame",
                         rr.Transform3D(translation=tt, quaternion=rr.Quaternion(xyzw=qq)),
                     )
-                    self._log_now(f"{base}/tip_frame", rr.TransformAxes3D(0.03))
+                    self._log_now(f"{base}/tip_frame", _AXES_PRED_TIP)
                 u = p.uncertainty
                 if u is not None:
                     path = f"{base}/uncertainty"
