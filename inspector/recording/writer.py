@@ -16,6 +16,10 @@ The file is complete or recoverable at every moment:
   again, as every command's) they discard the temporary instead and the target is untouched;
 - a file-system failure (disk full, read-only) raises a one-line `OutputError`.
 
+In a sequence (``raw``, ``labelled``) the calibration captures (``/calib/<capture>/*``) are not
+messages of the file but MCAP attachments, one per capture (`captures`): collected in memory and
+attached at the first camera frame (captures made before the sequence) or at close (after it).
+
 Every write validates its input first and raises `RecordingError` (naming file, topic, frame or
 field) before anything is written, so bad input never corrupts what is already in the file.
 """
