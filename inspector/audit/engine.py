@@ -20,6 +20,7 @@ from inspector.geometry.lift import scale_pixels
 from inspector.recording.records import FrameLabel
 
 from .adaptive import adaptive_integrated_gradients
+from .anchorslice import sliced_targets
 from .counterfactual import DEFAULT_NULL_SETS, FrameScene, null_test, run_counterfactual
 from .fastnet import to_channels_last
 from .ig import COMPLETENESS_REL_TOL, BaselineKind, make_baseline
@@ -249,9 +250,10 @@ def audit_frame(
             label_kept=label.kept,
         )
         return FrameResult(rec, None, 0)
-    fn = AnchoredTargets(model, anchor, targets)
+    # IG's passes run only the layers the anchor's outputs depend on (exact; anchorslice).
+    fn = sliced_targets(model, anchor, targets) or AnchoredTargets(model, anchor, targets)
     with torch.no_grad():
-        ends = fn.columns(out)
+        ends = AnchoredTargets(model, anchor, targets).columns(out)
     uvz = next((c for c in parts.field_coder.components if hasattr(c, "w_uv")), None)
     tol = abs_tolerances(
         targets,
