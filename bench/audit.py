@@ -58,6 +58,21 @@ HELD_OUT = [
         ]
     )
 ]
+#: Validation captures (users 7 and 14, the bundles' validation users, bench/model_data.py): the
+#: same patterns and controllers, on which the verdict's rule is chosen (never on HELD_OUT).
+VALIDATION = [
+    (u, p, c, 1000 * u + 500 + k)
+    for u in (7, 14)
+    for k, (p, c) in enumerate(
+        [
+            ("wrist_twists", "v3"),
+            ("horizontal_swings", "v1"),
+            ("free_play", "v2"),
+            ("figure_eight", "v3"),
+            ("side_reach", "v2"),
+        ]
+    )
+]
 #: Training users' captures for the cheater (users the bundle trained on, new seeds).
 CHEAT_TRAIN = [
     (u, p, c, 1000 * u + 900 + k)

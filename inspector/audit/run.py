@@ -326,7 +326,7 @@ def _audit(
                         incomplete.append((i, t.name))
                 write_frame_audit(writer, res)
                 bar.update(1)
-            verdict = recording_verdict(records)
+            verdict = recording_verdict(records, image_width=int(rig.cam0.width))
             writer.add_metadata(META_AUDIT_RESULT, verdict.to_json())
         bar.close()
     if incomplete:

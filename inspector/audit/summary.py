@@ -54,7 +54,8 @@ def load_files(paths: Iterable[str | Path]) -> list[AuditFile]:
                     controller=r.meta.controller_version or "?",
                     checkpoint=Path(r.meta.checkpoint).name,
                     frames=recs,
-                    verdict=r.result or recording_verdict(recs),
+                    verdict=r.result
+                    or recording_verdict(recs, image_width=int(r.meta.image_size[0])),
                 )
             )
     return out

@@ -15,10 +15,19 @@ Verdict:
 - ``not enough visible markers`` when fewer than ``MIN_TESTED_FRAMES`` frames could be tested
   (a visible marker, and room for the null disks);
 - ``markers drive predictions`` when some component's combined p is below ``ALPHA`` divided by
-  the number of components (Bonferroni) **and** its median z is at least ``MIN_MEDIAN_Z``: the
-  markers move the prediction more than painting out the same area of the hand does, reliably
-  and by a margin (a statistically detectable but tiny excess is not "driving");
-- ``no evidence that markers drive predictions`` otherwise.
+  the number of components (Bonferroni), its median z is at least ``MIN_MEDIAN_Z`` **and** its
+  median effect is one that matters for tracking (:func:`min_effects`): the class probability
+  moved by at least ``MIN_EFFECT_SCORE``, the tip (u, v) by at least ``MIN_EFFECT_UV_FRACTION``
+  of the image width (3.2 px at 320, 6.4 px at 640 wide), or the 3D tip by at least
+  ``MIN_EFFECT_XYZ_MM``. The markers must move the prediction more than painting out the same
+  area of the hand does, reliably, by a margin, and by an amount a tracker would notice: a
+  model that responds to bright spots beside the tip by a pixel is not read as one that takes
+  its answer from the markers (the bundled SSD-AF-Stereo3D moves its tip 0.2-1.2 px, with
+  z up to +2.7, when the markers of v3 captures are painted out; a model trained to read the
+  markers 10-19 px). The three thresholds were chosen on validation users 7 and 14 before the
+  held-out users were audited (bench/audit.py, bench/RESULTS.md);
+- ``no evidence that markers drive predictions`` otherwise; the reason says which condition
+  failed.
 """
 
 from __future__ import annotations
@@ -35,6 +44,9 @@ from .records import COMPONENT_UNITS, COMPONENTS, AuditFrame, Counterfactual
 
 __all__ = [
     "ALPHA",
+    "MIN_EFFECT_SCORE",
+    "MIN_EFFECT_UV_FRACTION",
+    "MIN_EFFECT_XYZ_MM",
     "MIN_MEDIAN_Z",
     "MIN_TESTED_FRAMES",
     "VERDICTS",
@@ -42,6 +54,7 @@ __all__ = [
     "ComponentSummary",
     "chi2_sf_even",
     "fisher_combined_p",
+    "min_effects",
     "recording_verdict",
     "verdict_of",
 ]
@@ -49,6 +62,14 @@ __all__ = [
 MIN_TESTED_FRAMES = 5
 ALPHA = 0.01
 MIN_MEDIAN_Z = 2.0
+#: Effects that matter for tracking (module docstring): a class probability of 0.1, 1 % of the
+#: image width for the tip (u, v), 20 mm for the 3D tip (three times the paper's label noise
+#: floor of 6.7 mm, Table 1).
+MIN_EFFECT_SCORE = 0.1
+MIN_EFFECT_UV_FRACTION = 0.01
+MIN_EFFECT_XYZ_MM = 20.0
+#: The width the tip (u, v) threshold is stated at when the image width is not known.
+REFERENCE_WIDTH_PX = 640
 DRIVE = "markers drive predictions"
 NO_EVIDENCE = "no evidence that markers drive predictions"
 TOO_FEW = "not enough visible markers"
@@ -68,6 +89,17 @@ def chi2_sf_even(x: float, dof: int) -> float:
         term *= half / k
         total += term
     return float(min(1.0, math.exp(-half) * total))
+
+
+def min_effects(image_width: int | None) -> dict[str, float]:
+    """The smallest median effect of each component that counts as driving (module docstring),
+    for images ``image_width`` pixels wide (None: :data:`REFERENCE_WIDTH_PX`)."""
+    w = REFERENCE_WIDTH_PX if image_width is None else int(image_width)
+    return {
+        "score": MIN_EFFECT_SCORE,
+        "tip_uv_px": MIN_EFFECT_UV_FRACTION * w,
+        "tip_xyz_mm": MIN_EFFECT_XYZ_MM,
+    }
 
 
 def fisher_combined_p(ps: Sequence[float]) -> float:
@@ -121,6 +153,8 @@ class AuditVerdict:
             of the attributed frames. steps_median, steps_max: IG steps finally used.
         fill_error_grey, reference_uv_px, inpainted_uv_px: medians of the inpainting check
             against the simulator's marker-free render (None without it).
+        image_width: pixels of the recording's images (the tip (u, v) threshold's scale).
+        min_effect: per component, the smallest median effect that counts as driving.
     """
 
     verdict: str
@@ -139,6 +173,8 @@ class AuditVerdict:
     fill_error_grey: float | None = None
     reference_uv_px: float | None = None
     inpainted_uv_px: float | None = None
+    image_width: int | None = None
+    min_effect: dict[str, float] = field(default_factory=dict)
 
     def to_json(self) -> dict:
         d = dict(self.__dict__)
@@ -156,10 +192,13 @@ class AuditVerdict:
         out = [f"{self.verdict}: {self.reason}"]
         for c, s in self.components.items():
             u = COMPONENT_UNITS[c]
+            need = self.min_effect.get(c)
             out.append(
                 f"  {c}: markers {s.median_effect:.3g}{u} vs null {s.median_null:.3g}{u} "
                 f"(median z {s.median_z:+.1f}, combined p {s.combined_p:.2g}, "
-                f"{s.frames_below_005}/{s.frames} frames p <= 0.05)"
+                f"{s.frames_below_005}/{s.frames} frames p <= 0.05"
+                + ("" if need is None else f"; drives from {need:.3g}{u}")
+                + ")"
             )
         if self.share_vs_null:
             cells = ", ".join(
@@ -189,12 +228,16 @@ def _med(v: Sequence[float]) -> float | None:
     return float(np.median(v)) if len(v) else None
 
 
-def recording_verdict(frames: Sequence[AuditFrame]) -> AuditVerdict:
-    """The verdict of a recording's audited frames (module docstring)."""
+def recording_verdict(
+    frames: Sequence[AuditFrame], *, image_width: int | None = None
+) -> AuditVerdict:
+    """The verdict of a recording's audited frames (module docstring); ``image_width``: pixels
+    of the recording's images (None: the tip (u, v) threshold at :data:`REFERENCE_WIDTH_PX`)."""
     return verdict_of(
         [f.counterfactual for f in frames],
         frames_with_markers=sum(f.num_visible_markers > 0 for f in frames),
         attributed=[f for f in frames if f.targets],
+        image_width=image_width,
     )
 
 
@@ -203,6 +246,7 @@ def verdict_of(
     *,
     frames_with_markers: int,
     attributed: Sequence[AuditFrame] = (),
+    image_width: int | None = None,
 ) -> AuditVerdict:
     """The verdict of the counterfactual tests of a recording's frames (one per frame).
 
@@ -210,6 +254,7 @@ def verdict_of(
         cfs: each audited frame's counterfactual (tested or not).
         frames_with_markers: frames with a visible marker among them.
         attributed: the frames attributed with IG (for the completeness and share lines).
+        image_width: pixels of the recording's images (:func:`min_effects`).
     """
     tested = [c for c in cfs if c.tested]
     with_markers = frames_with_markers
@@ -258,6 +303,8 @@ def verdict_of(
         "frames_tested": len(tested),
         "untested": dict(untested),
         "components": comps,
+        "image_width": image_width,
+        "min_effect": {c: v for c, v in min_effects(image_width).items() if c in comps},
     }
     if len(tested) < MIN_TESTED_FRAMES:
         reason = (
@@ -266,9 +313,13 @@ def verdict_of(
         )
         return AuditVerdict(TOO_FEW, reason, deciding=None, **base, **extra)
     alpha = ALPHA / max(len(comps), 1)
-    drives = [c for c, s in comps.items() if s.combined_p < alpha and s.median_z >= MIN_MEDIAN_Z]
+    need = base["min_effect"]
+    significant = [
+        c for c, s in comps.items() if s.combined_p < alpha and s.median_z >= MIN_MEDIAN_Z
+    ]
+    drives = [c for c in significant if comps[c].median_effect >= need[c]]
     # The deciding component: the strongest that drives, else the one closest to it.
-    pool = drives or list(comps)
+    pool = drives or significant or list(comps)
     deciding = max(pool, key=lambda c: (comps[c].median_z, -comps[c].combined_p))
     s = comps[deciding]
     u = COMPONENT_UNITS[deciding]
@@ -278,7 +329,21 @@ def verdict_of(
         f"{s.median_null:.3g}{u} (median z {s.median_z:+.1f}, combined p {s.combined_p:.2g} "
         f"over {s.frames} frames)"
     )
+    rule = (
+        f"drive = combined p < {alpha:.2g}, median z >= {MIN_MEDIAN_Z:g} and a median effect "
+        "that matters for tracking: "
+        + ", ".join(f"{_NAMES[c]} >= {v:.3g}{COMPONENT_UNITS[c]}" for c, v in need.items())
+    )
     if drives:
-        return AuditVerdict(DRIVE, numbers, deciding=deciding, **base, **extra)
-    why = f"; no component reaches combined p < {alpha:.2g} with a median z >= {MIN_MEDIAN_Z:g}"
+        return AuditVerdict(DRIVE, f"{numbers} ({rule})", deciding=deciding, **base, **extra)
+    if significant:
+        why = (
+            f"; the markers move {_NAMES[deciding]} reliably but by less than the "
+            f"{need[deciding]:.3g}{u} that matters for tracking ({rule})"
+        )
+    else:
+        why = (
+            f"; no component reaches combined p < {alpha:.2g} with a median z >= "
+            f"{MIN_MEDIAN_Z:g} ({rule})"
+        )
     return AuditVerdict(NO_EVIDENCE, numbers + why, deciding=deciding, **base, **extra)

@@ -53,7 +53,9 @@ class AuditLayerData:
 
         self.by_frame = {int(r.frame_index): r for r in self.records}
         if self.verdict is None:
-            self.verdict = recording_verdict(list(self.records))
+            self.verdict = recording_verdict(
+                list(self.records), image_width=int(self.meta.image_size[0])
+            )
 
     @property
     def targets(self) -> list[str]:
