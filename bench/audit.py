@@ -111,8 +111,28 @@ def capture(work: Path, user: int, pattern: str, controller: str, seed: int) -> 
     return out
 
 
-def train_cheater(work: Path, init: Path, steps: int) -> Path:
-    """SSD-AF-Stereo3D fine-tuned from ``init`` on cheat composites (made once)."""
+#: The second cheater's captures (``--cheat-markers as-captured``): training users only (user 7,
+#: a validation user, replaced by user 9), new seeds.
+CHEAT_TRAIN_AS_CAPTURED = [
+    (u, p, c, 1000 * u + 950 + k)
+    for k, (u, p, c) in enumerate(
+        [
+            (1, "wrist_twists", "v1"),
+            (2, "figure_eight", "v2"),
+            (3, "horizontal_swings", "v3"),
+            (4, "free_play", "v1"),
+            (5, "circles", "v2"),
+            (6, "side_reach", "v3"),
+            (9, "tracing_square", "v1"),
+            (8, "fast_flicks", "v3"),
+        ]
+    )
+]
+
+
+def train_cheater(work: Path, init: Path, steps: int, markers: str = "always") -> Path:
+    """SSD-AF-Stereo3D fine-tuned from ``init`` on cheat composites (made once); ``markers``:
+    the composites' marker light (:func:`inspector.audit.cheat.cheat_frames`)."""
     from inspector.audit.cheat import cheat_frames
     from model.checkpoint import file_sha256, strip_checkpoint
     from model.data import load_frames
@@ -120,19 +140,23 @@ def train_cheater(work: Path, init: Path, steps: int) -> Path:
     from model.train import TrainConfig
 
     tag = f"{init.stem}-{file_sha256(init)[:8]}-{steps}"  # one cheater per initial checkpoint
+    if markers != "always":
+        tag += f"-{markers}"
     final = work / f"cheater-{tag}.pt"
-    if not final.exists() and (work / f"cheater-{steps}.pt").exists() and init == BUNDLED:
-        final = work / f"cheater-{steps}.pt"  # made by the first run of this bench
+    first = work / f"cheater-{steps}.pt"
+    if not final.exists() and first.exists() and init == BUNDLED and markers == "always":
+        final = first  # made by the first run of this bench
     if final.exists():
         return final
-    recs = [capture(work / "train", *c) for c in CHEAT_TRAIN]
-    cache = work / "cheat-frames.npz"
+    plan = CHEAT_TRAIN if markers == "always" else CHEAT_TRAIN_AS_CAPTURED
+    recs = [capture(work / "train", *c) for c in plan]
+    cache = work / ("cheat-frames.npz" if markers == "always" else f"cheat-frames-{markers}.npz")
     from model.frames import FrameSet
 
     if cache.exists():
         frames = FrameSet.load_npz(cache)
     else:
-        frames = cheat_frames(load_frames(recs), seed=0)
+        frames = cheat_frames(load_frames(recs), seed=0, markers=markers)
         frames.save_npz(cache)
     print(f"    cheater: {len(frames)} composite frames from {len(recs)} captures", flush=True)
     run = work / f"cheater-run-{tag}"
@@ -372,6 +396,12 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path("/tmp/hmd-audit-bench"))
     ap.add_argument("--cheater", type=Path, default=None, help="a cheater checkpoint to reuse")
     ap.add_argument("--cheat-steps", type=int, default=600)
+    ap.add_argument(
+        "--cheat-markers",
+        choices=("always", "as-captured"),
+        default="always",
+        help="the cheater's composites: whole constellations, or the markers as captured",
+    )
     ap.add_argument("--captures", type=int, default=10, help="held-out captures (<= 10)")
     ap.add_argument("--frames", default="::3", help="frames of each capture for the separation")
     ap.add_argument("--speed-frames", type=int, default=3, help="frames per capture, speed")
@@ -394,7 +424,7 @@ def main() -> None:
     only = set(args.only.split(","))
     cheater = args.cheater
     if cheater is None and ("separation" in only or args.data_only):
-        cheater = train_cheater(args.work, args.ckpt, args.cheat_steps)
+        cheater = train_cheater(args.work, args.ckpt, args.cheat_steps, args.cheat_markers)
     print(f"    data ready in {time.perf_counter() - t0:.0f} s", flush=True)
     if args.data_only:
         return

@@ -9,6 +9,12 @@ which is exactly zero away from the markers (the simulator draws a frame's senso
 the frame's index, :mod:`inspector.synth.sequence`); it is added to B's marker-free render.
 Only the markers then predict A's tip: the hand in the image belongs to B.
 
+With ``markers="as-captured"`` the light is instead frame A's markers as the capture showed
+them (rendered as captured − rendered with none: only the markers in view and not hidden by the
+hand, often one or two of a constellation), and frames of A that showed no marker are left
+out: a model that learns from these reads whatever part of the constellation a real frame
+shows, where one trained on whole constellations ignores a partial one (bench/RESULTS.md).
+
 Frames come from labelled simulated recordings (``model.data.load_frames``); both renders of
 every frame are made once.
 """
@@ -30,22 +36,31 @@ log = logging.getLogger(__name__)
 
 
 def marker_light(
-    ref: SimulatedReference, index: int
+    ref: SimulatedReference, index: int, markers: str = "always"
 ) -> tuple[NDArray[np.int16], NDArray[np.uint8]]:
     """Frame ``index``'s marker light and its marker-free images.
+
+    Args:
+        markers: ``always`` (every marker of the constellation drawn) or ``as-captured``.
 
     Returns:
         ((2, H, W) int16 always-render − never-render, (2, H, W) uint8 never-render), cam0 and
         cam1, pixels of the recording.
     """
-    always = ref.sim.render_frame(int(index), markers="always")
+    always = ref.sim.render_frame(int(index), markers=markers)
     never = ref.sim.render_frame(int(index), markers="never")
     a = np.stack([always.image0, always.image1]).astype(np.int16)
     n = np.stack([never.image0, never.image1])
     return a - n.astype(np.int16), n
 
 
-def cheat_frames(frames, *, seed: int = 0, progress: Callable[[int, int], None] | None = None):
+def cheat_frames(
+    frames,
+    *,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+    markers: str = "always",
+):
     """A copy of ``frames`` (a ``model.frames.FrameSet`` of simulated recordings) whose images
     are the cheat composites (module docstring); labels unchanged.
 
@@ -53,6 +68,7 @@ def cheat_frames(frames, *, seed: int = 0, progress: Callable[[int, int], None] 
         frames: the labelled frames (their sequences must be simulated captures).
         seed: draws each frame's partner B (from another sequence when there is one).
         progress: called with (done, total).
+        markers: ``always`` (whole constellations) or ``as-captured`` (module docstring).
 
     Raises:
         ValueError: a sequence whose session does not rebuild the simulator.
@@ -70,7 +86,9 @@ def cheat_frames(frames, *, seed: int = 0, progress: Callable[[int, int], None] 
     h, w = frames.input_size
     light, base = [], []
     for i in range(n):
-        d, nv = marker_light(refs[int(frames.seq_index[i])], int(frames.frame_index[i]))
+        d, nv = marker_light(
+            refs[int(frames.seq_index[i])], int(frames.frame_index[i]), markers=markers
+        )
         nz = np.nonzero(d)  # the light is zero away from the markers: keep it sparse
         light.append((nz, d[nz]))
         base.append(nv)
@@ -90,6 +108,9 @@ def cheat_frames(frames, *, seed: int = 0, progress: Callable[[int, int], None] 
             out[i, c] = (
                 im if im.shape == (h, w) else cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA)
             )
-    cheat = frames.subset(np.arange(n))
-    cheat.images = out
+    keep = np.arange(n)
+    if markers != "always":  # a frame that showed no marker carries no answer
+        keep = np.array([i for i in range(n) if len(light[i][1])], np.int64)
+    cheat = frames.subset(keep)
+    cheat.images = out[keep]
     return cheat
