@@ -16,10 +16,15 @@ Everything runs on ONE torch thread and prints figures measured in this run:
     null sets, IG). Ratio to ONE batched forward + backward pass
     (to the input, parameters frozen) of the checkpoint's network as loaded, per input, times
     the IG evaluations used (33 at 32 steps); and, second, against the same pass of the folded
-    channels-last network the audit runs (``inspector.audit.fastnet``). Interleaved and repeated
-    (``--repeat``) frame by frame; medians.
+    channels-last network the audit runs (``inspector.audit.fastnet``; IG's passes then run only
+    the layers and the input window the matched anchor's outputs depend on,
+    ``inspector.audit.anchorslice``). Interleaved and repeated (``--repeat``) frame by frame;
+    medians.
 (completeness) Adaptive steps (32 up to ``--max-steps``) on the held-out frames with visible
     markers: the share of frames whose every default target's completeness holds, and the steps.
+
+The verdict's thresholds (:mod:`inspector.audit.verdict`) are chosen on VALIDATION captures
+(users 7 and 14, ``--set validation``) and the held-out figure is read once with them.
 
 Usage: ``.venv/bin/python bench/audit.py [--ckpt CKPT] [--work DIR] [--cheater CKPT]
 [--only separation,speed,completeness] [--captures 10] [--cheat-steps 600]``. ``--work`` keeps the
@@ -179,11 +184,11 @@ def separation(ckpt: Path, cheater: Path, seqs: list[Path], work: Path, frames: 
 
     st = AuditSettings(attribute=False)
     opposite = 0
-    print(f"(separation) {ckpt.name} against the cheater, {len(seqs)} held-out captures")
+    print(f"(separation) {ckpt.name} against the cheater {cheater.name}, {len(seqs)} captures")
     for seq in seqs:
         verdicts = {}
         for name, model in (("model", ckpt), ("cheater", cheater)):
-            out = work / "audits" / f"{seq.stem}.audit-{name}.mcap"
+            out = work / "audits" / f"{seq.stem}.audit-{name}-{cheater.stem}.mcap"
             out.parent.mkdir(exist_ok=True)
             res = audit_recording(seq, model, out, frames=frames, settings=st, threads=1)
             verdicts[name] = res.verdict
@@ -197,18 +202,13 @@ def separation(ckpt: Path, cheater: Path, seqs: list[Path], work: Path, frames: 
         def cell(v) -> str:
             if v.deciding is None:
                 return f"{v.verdict} ({v.frames_tested} frames tested)"
-            s = v.components[v.deciding]
-            uv = v.components.get("tip_uv_px")
-            extra = (
-                f"; tip uv {uv.median_effect:.3g} vs {uv.median_null:.3g} px, z {uv.median_z:+.1f}"
-                if uv is not None and v.deciding != "tip_uv_px"
-                else ""
+            units = {"score": "", "tip_uv_px": " px", "tip_xyz_mm": " mm"}
+            comps = "; ".join(
+                f"{k} {c.median_effect:.3g} vs null {c.median_null:.3g}{units[k]}, "
+                f"z {c.median_z:+.1f}, p {c.combined_p:.1g}"
+                for k, c in v.components.items()
             )
-            return (
-                f"{v.verdict} [{v.deciding} {s.median_effect:.3g} vs null {s.median_null:.3g}, "
-                f"median z {s.median_z:+.1f}, p {s.combined_p:.1g}{extra}; "
-                f"{v.frames_tested} frames]"
-            )
+            return f"{v.verdict} [deciding {v.deciding}; {comps}; {v.frames_tested} frames]"
 
         print(f"  {seq.stem}: {'OPPOSITE' if ok else 'not opposite'}")
         print(f"      model:   {cell(m)}")
@@ -402,7 +402,13 @@ def main() -> None:
         default="always",
         help="the cheater's composites: whole constellations, or the markers as captured",
     )
-    ap.add_argument("--captures", type=int, default=10, help="held-out captures (<= 10)")
+    ap.add_argument("--captures", type=int, default=10, help="captures of the set (<= 10)")
+    ap.add_argument(
+        "--set",
+        choices=("held-out", "validation"),
+        default="held-out",
+        help="users 15, 16 (the figures) or 7, 14 (where the verdict's rule is chosen)",
+    )
     ap.add_argument("--frames", default="::3", help="frames of each capture for the separation")
     ap.add_argument("--speed-frames", type=int, default=3, help="frames per capture, speed")
     ap.add_argument("--speed-captures", type=int, default=2)
@@ -420,7 +426,8 @@ def main() -> None:
         f"1 thread; model: {args.ckpt}"
     )
     t0 = time.perf_counter()
-    seqs = [capture(args.work / "heldout", *c) for c in HELD_OUT[: args.captures]]
+    plan, folder = (VALIDATION, "validation") if args.set == "validation" else (HELD_OUT, "heldout")
+    seqs = [capture(args.work / folder, *c) for c in plan[: args.captures]]
     only = set(args.only.split(","))
     cheater = args.cheater
     if cheater is None and ("separation" in only or args.data_only):

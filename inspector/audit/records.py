@@ -419,7 +419,7 @@ class AuditFrame:
     @property
     def num_visible_markers(self) -> int:
         """Visible markers in the cameras the model reads."""
-        return sum(m.visible for m in self.markers if m.cam in self.cams)
+        return sum(bool(m.visible) for m in self.markers if m.cam in self.cams)
 
     @property
     def completeness_ok(self) -> bool:

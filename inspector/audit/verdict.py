@@ -257,7 +257,7 @@ def verdict_of(
         image_width: pixels of the recording's images (:func:`min_effects`).
     """
     tested = [c for c in cfs if c.tested]
-    with_markers = frames_with_markers
+    with_markers = int(frames_with_markers)  # plain JSON types in to_json
     untested = Counter(c.status.split(" (")[0] for c in cfs if not c.tested)
     comps: dict[str, ComponentSummary] = {}
     for c in COMPONENTS:
