@@ -303,6 +303,7 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
             for _ in range(repeat):
                 ref = pass_per_input(model_as_loaded)
                 parts.model = fast
+                cpu = time.process_time()
                 t = time.perf_counter()
                 # Everything a frame costs: reading it, its markers, the simulator's two
                 # renders (marker-free reference and object mask), then the audit itself.
@@ -319,9 +320,10 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
                     settings=st,
                 )
                 dt = time.perf_counter() - t
+                dcpu = time.process_time() - cpu
                 parts.model = model_as_loaded
                 ref_fast = pass_per_input(fast, layout=to_channels_last)
-                rows.append((dt, ref, ref_fast, res.evaluations))
+                rows.append((dt, ref, ref_fast, res.evaluations, dcpu))
     r = np.array(rows)
     sec = float(np.median(r[:, 0]))
     ev = int(np.median(r[:, 3]))
@@ -330,7 +332,8 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
     print(
         f"(speed) {len(rows) // repeat} frames x {repeat}, default targets {[t.name for t in tg]}, "
         f"32 steps ({ev} evaluations), 1 thread: {sec:.2f} s per audited frame (median; "
-        f"min {r[:, 0].min():.2f}, max {r[:, 0].max():.2f})"
+        f"min {r[:, 0].min():.2f}, max {r[:, 0].max():.2f}); CPU time of the process "
+        f"{np.median(r[:, 4]):.2f} s per frame (median; the wall time less what the load took)"
     )
     print(
         f"    one batched fwd+bwd pass per input: {1e3 * np.median(r[:, 1]):.1f} ms (network as "

@@ -500,4 +500,5 @@ def counterfactual_verdict(
                 rng=np.random.default_rng([seed, i]),
             )
         )
-    return verdict_of(cfs, frames_with_markers=len(cfs)), cfs
+    width = int(np.asarray(imgs[0]).shape[-1]) if len(imgs) else None
+    return verdict_of(cfs, frames_with_markers=len(cfs), image_width=width), cfs

@@ -18,14 +18,16 @@ Verdict:
   the number of components (Bonferroni), its median z is at least ``MIN_MEDIAN_Z`` **and** its
   median effect is one that matters for tracking (:func:`min_effects`): the class probability
   moved by at least ``MIN_EFFECT_SCORE``, the tip (u, v) by at least ``MIN_EFFECT_UV_FRACTION``
-  of the image width (3.2 px at 320, 6.4 px at 640 wide), or the 3D tip by at least
+  of the image width (2.56 px at 320, 5.12 px at 640 wide), or the 3D tip by at least
   ``MIN_EFFECT_XYZ_MM``. The markers must move the prediction more than painting out the same
   area of the hand does, reliably, by a margin, and by an amount a tracker would notice: a
   model that responds to bright spots beside the tip by a pixel is not read as one that takes
-  its answer from the markers (the bundled SSD-AF-Stereo3D moves its tip 0.2-1.2 px, with
-  z up to +2.7, when the markers of v3 captures are painted out; a model trained to read the
-  markers 10-19 px). The three thresholds were chosen on validation users 7 and 14 before the
-  held-out users were audited (bench/audit.py, bench/RESULTS.md);
+  its answer from the markers. The thresholds were chosen on validation users 7 and 14 (ten
+  captures, bench/audit.py ``--set validation``), before any held-out capture was audited
+  with them: each is the geometric mean, rounded, of the largest significant median effect of
+  the bundled SSD-AF-Stereo3D (tip 1.72 px at 320 wide, z +4.1; 3D tip 16.5 mm, z +2.6; score
+  0.04) and the smallest of a model trained to read the markers where it was significant (tip
+  4.12 px, z +2.8; 3D tip 35.6 mm; score 0.23) (bench/RESULTS.md);
 - ``no evidence that markers drive predictions`` otherwise; the reason says which condition
   failed.
 """
@@ -62,12 +64,12 @@ __all__ = [
 MIN_TESTED_FRAMES = 5
 ALPHA = 0.01
 MIN_MEDIAN_Z = 2.0
-#: Effects that matter for tracking (module docstring): a class probability of 0.1, 1 % of the
-#: image width for the tip (u, v), 20 mm for the 3D tip (three times the paper's label noise
-#: floor of 6.7 mm, Table 1).
+#: Effects that matter for tracking (module docstring; chosen on validation users 7, 14): a
+#: class probability of 0.1, 0.8 % of the image width for the tip (u, v), 25 mm for the 3D tip
+#: (about four times the paper's label noise floor of 6.7 mm, Table 1).
 MIN_EFFECT_SCORE = 0.1
-MIN_EFFECT_UV_FRACTION = 0.01
-MIN_EFFECT_XYZ_MM = 20.0
+MIN_EFFECT_UV_FRACTION = 0.008
+MIN_EFFECT_XYZ_MM = 25.0
 #: The width the tip (u, v) threshold is stated at when the image width is not known.
 REFERENCE_WIDTH_PX = 640
 DRIVE = "markers drive predictions"

@@ -222,16 +222,16 @@ def test_a_reliable_effect_too_small_for_tracking_is_not_driving():
         )
 
     # A pixel at 320 wide, far above every null draw (the bundled model on v3 captures):
-    # significant, but below 1 % of the width, so no evidence, and the reason says why.
+    # significant, but below 0.8 % of the width, so no evidence, and the reason says why.
     small = verdict_of([cf(1.2)] * 30, frames_with_markers=30, image_width=320)
     s = small.components["tip_uv_px"]
     assert s.median_z > 5 and s.combined_p < 1e-10
-    assert small.verdict == NO_EVIDENCE and "less than the 3.2 px" in small.reason
-    assert small.min_effect == {"tip_uv_px": pytest.approx(3.2)}
-    # The same 4 px drives at 320 wide and not at 640 wide: the threshold follows the width.
+    assert small.verdict == NO_EVIDENCE and "less than the 2.56 px" in small.reason
+    assert small.min_effect == {"tip_uv_px": pytest.approx(2.56)}
+    # The same 4 px drives at 320 wide, not at 640 wide: the threshold follows the width.
     assert verdict_of([cf(4.0)] * 30, frames_with_markers=30, image_width=320).verdict == DRIVE
     wide = verdict_of([cf(4.0)] * 30, frames_with_markers=30, image_width=640)
-    assert wide.verdict == NO_EVIDENCE and "6.4 px" in wide.reason
-    assert "drives from 6.4 px" in "\n".join(wide.lines())
+    assert wide.verdict == NO_EVIDENCE and "5.12 px" in wide.reason
+    assert "drives from 5.12 px" in "\n".join(wide.lines())
     back = type(wide).from_json(wide.to_json())
     assert back.min_effect == wide.min_effect and back.image_width == 640
