@@ -228,24 +228,37 @@ def _frames_with_markers(seq: Path, n: int) -> list[int]:
     return out[::step][:n]
 
 
-def _prepared(seq: Path, parts, idx: int):
-    from inspector.audit.markers import frame_markers
-    from inspector.audit.reference import SimulatedReference
-    from inspector.audit.scene import frame_scene
-    from inspector.recording.reader import SequenceReader
+class _Capture:
+    """A capture opened once, as ``inspector audit`` opens it (reader and simulator reference
+    made once per recording, :mod:`inspector.audit.run`); frames are then prepared one by one."""
 
-    with SequenceReader(seq) as r:
-        rig = r.rig
-        size = (rig.cam0.width, rig.cam0.height)
-        fr = r.frame(idx)
-        label = r.label_at(fr.timestamp_ns)
-        truth = next(
-            o
-            for _, o in r.json_messages(
-                "/truth/frame", start_ns=fr.timestamp_ns, end_ns=fr.timestamp_ns + 1
-            )
+    def __init__(self, seq: Path) -> None:
+        from inspector.audit.reference import SimulatedReference
+        from inspector.recording.reader import SequenceReader
+
+        self.reader = SequenceReader(seq)
+        rig = self.reader.rig
+        self.size = (rig.cam0.width, rig.cam0.height)
+        self.ref = SimulatedReference.for_recording(self.reader.metadata, self.size)
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+def _prepared(cap: _Capture, parts, idx: int):
+    from inspector.audit.markers import frame_markers
+    from inspector.audit.scene import frame_scene
+
+    r, ref, size = cap.reader, cap.ref, cap.size
+    rig = r.rig
+    fr = r.frame(idx)
+    label = r.label_at(fr.timestamp_ns)
+    truth = next(
+        o
+        for _, o in r.json_messages(
+            "/truth/frame", start_ns=fr.timestamp_ns, end_ns=fr.timestamp_ns + 1
         )
-        ref = SimulatedReference.for_recording(r.metadata, size)
+    )
     cams = (0, 1) if parts.stereo else (0,)
     images = {0: fr.image0, 1: fr.image1}
     markers = frame_markers(
@@ -299,6 +312,7 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
     pass_per_input(fast, layout=to_channels_last)
     rows = []
     for seq in seqs:
+        cap = _Capture(seq)
         for idx in _frames_with_markers(seq, frames_per_seq):
             for _ in range(repeat):
                 ref = pass_per_input(model_as_loaded)
@@ -307,7 +321,7 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
                 t = time.perf_counter()
                 # Everything a frame costs: reading it, its markers, the simulator's two
                 # renders (marker-free reference and object mask), then the audit itself.
-                scene, label, markers, ts, cam0, _ = _prepared(seq, parts, idx)
+                scene, label, markers, ts, cam0, _ = _prepared(cap, parts, idx)
                 res = audit_frame(
                     parts,
                     tg,
@@ -324,6 +338,7 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
                 parts.model = model_as_loaded
                 ref_fast = pass_per_input(fast, layout=to_channels_last)
                 rows.append((dt, ref, ref_fast, res.evaluations, dcpu))
+        cap.close()
     r = np.array(rows)
     sec = float(np.median(r[:, 0]))
     ev = int(np.median(r[:, 3]))
@@ -363,8 +378,9 @@ def completeness(ckpt: Path, seqs: list[Path], frames_per_seq: int, max_steps: i
     at32 = 0
     rel: dict[str, list[float]] = {t.name: [] for t in tg}
     for seq in seqs:
+        cap = _Capture(seq)
         for idx in _frames_with_markers(seq, frames_per_seq):
-            scene, label, markers, ts, cam0, _ = _prepared(seq, parts, idx)
+            scene, label, markers, ts, cam0, _ = _prepared(cap, parts, idx)
             res = audit_frame(
                 parts,
                 tg,
@@ -383,6 +399,7 @@ def completeness(ckpt: Path, seqs: list[Path], frames_per_seq: int, max_steps: i
             steps += [t.steps for t in rec.targets]
             for t in rec.targets:
                 rel[t.name].append(t.completeness.relative_error)
+        cap.close()
     cells = ", ".join(f"{k} {100 * statistics.median(v):.1f}%" for k, v in rel.items())
     print(
         f"(completeness) {n} frames with visible markers, adaptive 32..{max_steps} steps: "
