@@ -334,7 +334,16 @@ def verdict_of(
     rule = (
         f"drive = combined p < {alpha:.2g}, median z >= {MIN_MEDIAN_Z:g} and a median effect "
         "that matters for tracking: "
-        + ", ".join(f"{_NAMES[c]} >= {v:.3g}{COMPONENT_UNITS[c]}" for c, v in need.items())
+        + ", ".join(
+            f"{_NAMES[c]} >= {v:.3g}{COMPONENT_UNITS[c]}"
+            + (
+                f" ({100 * MIN_EFFECT_UV_FRACTION:g} % of the "
+                f"{REFERENCE_WIDTH_PX if image_width is None else int(image_width)} px width)"
+                if c == "tip_uv_px"
+                else ""
+            )
+            for c, v in need.items()
+        )
     )
     if drives:
         return AuditVerdict(DRIVE, f"{numbers} ({rule})", deciding=deciding, **base, **extra)
