@@ -18,7 +18,8 @@ two extra layers and 13 of the 15 head branches.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -63,7 +64,7 @@ def _head_branch(layer: nn.Module) -> tuple[nn.Conv2d, nn.Module, nn.Module, nn.
     return dw, norm, act, last
 
 
-def _convs(modules: Sequence[nn.Module]) -> list[nn.Conv2d]:
+def _convs(modules: Iterable[nn.Module]) -> list[nn.Conv2d]:
     return [m for mod in modules for m in mod.modules() if isinstance(m, nn.Conv2d)]
 
 
@@ -106,7 +107,7 @@ class SlicedTargets(nn.Module):
         targets: the columns, as :class:`inspector.audit.targets.AnchoredTargets` returns them.
     """
 
-    def __init__(self, model: nn.Module, anchor: int, targets: Sequence[AuditTarget]) -> None:
+    def __init__(self, model: Any, anchor: int, targets: Sequence[AuditTarget]) -> None:
         super().__init__()
         bpl = list(model.anchor_generator.config.boxes_per_location())
         self.level, self.i, self.j, self.box = anchor_location(
@@ -152,9 +153,7 @@ class SlicedTargets(nn.Module):
         return torch.stack(cols, dim=1)  # pyright: ignore[reportArgumentType]
 
 
-def sliced_targets(
-    model: nn.Module, anchor: int, targets: Sequence[AuditTarget]
-) -> SlicedTargets | None:
+def sliced_targets(model: Any, anchor: int, targets: Sequence[AuditTarget]) -> SlicedTargets | None:
     """:class:`SlicedTargets` for ``model``, or None when its structure is not SSD-AF's
     (backbone ``stages`` + ``extras`` in sequence, heads of depthwise 3x3 + pointwise 1x1)."""
     bb = getattr(model, "backbone", None)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -30,13 +31,16 @@ from numpy.typing import NDArray
 
 from .reference import SimulatedReference
 
+if TYPE_CHECKING:
+    from inspector.synth.markers import MarkerMode
+
 __all__ = ["cheat_frames", "marker_light"]
 
 log = logging.getLogger(__name__)
 
 
 def marker_light(
-    ref: SimulatedReference, index: int, markers: str = "always"
+    ref: SimulatedReference, index: int, markers: MarkerMode = "always"
 ) -> tuple[NDArray[np.int16], NDArray[np.uint8]]:
     """Frame ``index``'s marker light and its marker-free images.
 
@@ -59,7 +63,7 @@ def cheat_frames(
     *,
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
-    markers: str = "always",
+    markers: MarkerMode = "always",
 ):
     """A copy of ``frames`` (a ``model.frames.FrameSet`` of simulated recordings) whose images
     are the cheat composites (module docstring); labels unchanged.

@@ -3,6 +3,8 @@ same outputs and input gradients as the whole network."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -11,7 +13,7 @@ from inspector.audit.fastnet import audit_network, to_channels_last
 from inspector.audit.targets import AnchoredTargets, resolve_targets, uvz_field_names
 
 
-def _net(variant: str = "stereo3d"):
+def _net(variant: str = "stereo3d") -> tuple[Any, Any]:
     from model.variants import ModelConfig, build
 
     torch.manual_seed(3)
@@ -20,12 +22,13 @@ def _net(variant: str = "stereo3d"):
     with torch.no_grad():  # running statistics away from (0, 1), so folding does something
         for m in net.modules():
             if isinstance(m, torch.nn.BatchNorm2d):
+                assert m.running_mean is not None and m.running_var is not None
                 m.running_mean.uniform_(-0.2, 0.2)
                 m.running_var.uniform_(0.5, 2.0)
     return parts, audit_network(net)
 
 
-def _anchors(net) -> list[tuple[int, bool]]:
+def _anchors(net: Any) -> list[tuple[int, bool]]:
     """Every feature map's corners and centre: (anchor, check its gradient too)."""
     bpl = net.anchor_generator.config.boxes_per_location()
     out, start = [], 0
