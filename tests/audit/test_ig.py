@@ -134,3 +134,26 @@ def test_adaptive_stops_at_the_cap_and_says_so():
         net, x, make_baseline(x, "black"), abs_tol=[0.0] * 3, rel_tol=0.0, steps=2, max_steps=8
     )
     assert max(res.steps) == 8 and not all(c.ok for c in res.completeness)
+
+
+def test_adaptive_refines_where_the_path_integral_is_off():
+    """A kink at α = 0.37 on the path: only the intervals around it are bisected, so completeness
+    to 1e-4 takes a few dozen gradients where halving every interval would take thousands."""
+    from inspector.audit.adaptive import adaptive_integrated_gradients
+
+    x = torch.rand(1, 4, 4, generator=torch.Generator().manual_seed(3)) + 0.5
+    total = float(x.sum())
+
+    def fn(z: torch.Tensor) -> torch.Tensor:
+        s = z.sum((1, 2, 3))
+        return torch.relu(s - 0.37 * total)[:, None]
+
+    res = adaptive_integrated_gradients(
+        fn, x, torch.zeros_like(x), abs_tol=[1e-4 * total], rel_tol=0.0, steps=4, max_steps=256
+    )
+    c = res.completeness[0]
+    assert c.ok and c.f_input == pytest.approx(0.63 * total, rel=1e-5)
+    assert res.evaluations <= 40 and res.steps[0] == res.evaluations - 1
+    # The attribution of this function is uniform over the pixels (each pixel's share of Σ x).
+    a = res.attributions[0]
+    np.testing.assert_allclose(a.numpy(), (x * 0.63).numpy(), rtol=2e-3)
