@@ -25,9 +25,10 @@ Verdict:
   its answer from the markers. The thresholds were chosen on validation users 7 and 14 (ten
   captures, bench/audit.py ``--set validation``), before any held-out capture was audited
   with them: each is the geometric mean, rounded, of the largest significant median effect of
-  the bundled SSD-AF-Stereo3D (tip 1.72 px at 320 wide, z +4.1; 3D tip 16.5 mm, z +2.6; score
-  0.04) and the smallest of a model trained to read the markers where it was significant (tip
-  4.12 px, z +2.8; 3D tip 35.6 mm; score 0.23) (bench/RESULTS.md);
+  the bundled SSD-AF-Stereo3D (tip 1.72 px at 320 wide, z +4.1; 3D tip 16.5 mm, z +2.6; its
+  score never significant, at most 0.039) and the smallest of a model trained to read the
+  markers where it was significant (tip 4.12 px, z +2.8; 3D tip 35.6 mm; score 0.075, z +3.4)
+  (bench/RESULTS.md);
 - ``no evidence that markers drive predictions`` otherwise; the reason says which condition
   failed.
 """
@@ -65,9 +66,9 @@ MIN_TESTED_FRAMES = 5
 ALPHA = 0.01
 MIN_MEDIAN_Z = 2.0
 #: Effects that matter for tracking (module docstring; chosen on validation users 7, 14): a
-#: class probability of 0.1, 0.8 % of the image width for the tip (u, v), 25 mm for the 3D tip
+#: class probability of 0.05, 0.8 % of the image width for the tip (u, v), 25 mm for the 3D tip
 #: (about four times the paper's label noise floor of 6.7 mm, Table 1).
-MIN_EFFECT_SCORE = 0.1
+MIN_EFFECT_SCORE = 0.05
 MIN_EFFECT_UV_FRACTION = 0.008
 MIN_EFFECT_XYZ_MM = 25.0
 #: The width the tip (u, v) threshold is stated at when the image width is not known.
