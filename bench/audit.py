@@ -16,10 +16,15 @@ Everything runs on ONE torch thread and prints figures measured in this run:
     null sets, IG). Ratio to ONE batched forward + backward pass
     (to the input, parameters frozen) of the checkpoint's network as loaded, per input, times
     the IG evaluations used (33 at 32 steps); and, second, against the same pass of the folded
-    channels-last network the audit runs (``inspector.audit.fastnet``). Interleaved and repeated
-    (``--repeat``) frame by frame; medians.
+    channels-last network the audit runs (``inspector.audit.fastnet``; IG's passes then run only
+    the layers and the input window the matched anchor's outputs depend on,
+    ``inspector.audit.anchorslice``). Interleaved and repeated (``--repeat``) frame by frame;
+    medians.
 (completeness) Adaptive steps (32 up to ``--max-steps``) on the held-out frames with visible
     markers: the share of frames whose every default target's completeness holds, and the steps.
+
+The verdict's thresholds (:mod:`inspector.audit.verdict`) are chosen on VALIDATION captures
+(users 7 and 14, ``--set validation``) and the held-out figure is read once with them.
 
 Usage: ``.venv/bin/python bench/audit.py [--ckpt CKPT] [--work DIR] [--cheater CKPT]
 [--only separation,speed,completeness] [--captures 10] [--cheat-steps 600]``. ``--work`` keeps the
@@ -48,6 +53,21 @@ BUNDLED = ROOT / "model" / "weights" / "ssdaf-stereo3d.pt"
 HELD_OUT = [
     (u, p, c, 1000 * u + 500 + k)
     for u in (15, 16)
+    for k, (p, c) in enumerate(
+        [
+            ("wrist_twists", "v3"),
+            ("horizontal_swings", "v1"),
+            ("free_play", "v2"),
+            ("figure_eight", "v3"),
+            ("side_reach", "v2"),
+        ]
+    )
+]
+#: Validation captures (users 7 and 14, the bundles' validation users, bench/model_data.py): the
+#: same patterns and controllers, on which the verdict's rule is chosen (never on HELD_OUT).
+VALIDATION = [
+    (u, p, c, 1000 * u + 500 + k)
+    for u in (7, 14)
     for k, (p, c) in enumerate(
         [
             ("wrist_twists", "v3"),
@@ -96,8 +116,28 @@ def capture(work: Path, user: int, pattern: str, controller: str, seed: int) -> 
     return out
 
 
-def train_cheater(work: Path, init: Path, steps: int) -> Path:
-    """SSD-AF-Stereo3D fine-tuned from ``init`` on cheat composites (made once)."""
+#: The second cheater's captures (``--cheat-markers as-captured``): training users only (user 7,
+#: a validation user, replaced by user 9), new seeds.
+CHEAT_TRAIN_AS_CAPTURED = [
+    (u, p, c, 1000 * u + 950 + k)
+    for k, (u, p, c) in enumerate(
+        [
+            (1, "wrist_twists", "v1"),
+            (2, "figure_eight", "v2"),
+            (3, "horizontal_swings", "v3"),
+            (4, "free_play", "v1"),
+            (5, "circles", "v2"),
+            (6, "side_reach", "v3"),
+            (9, "tracing_square", "v1"),
+            (8, "fast_flicks", "v3"),
+        ]
+    )
+]
+
+
+def train_cheater(work: Path, init: Path, steps: int, markers: str = "always") -> Path:
+    """SSD-AF-Stereo3D fine-tuned from ``init`` on cheat composites (made once); ``markers``:
+    the composites' marker light (:func:`inspector.audit.cheat.cheat_frames`)."""
     from inspector.audit.cheat import cheat_frames
     from model.checkpoint import file_sha256, strip_checkpoint
     from model.data import load_frames
@@ -105,19 +145,23 @@ def train_cheater(work: Path, init: Path, steps: int) -> Path:
     from model.train import TrainConfig
 
     tag = f"{init.stem}-{file_sha256(init)[:8]}-{steps}"  # one cheater per initial checkpoint
+    if markers != "always":
+        tag += f"-{markers}"
     final = work / f"cheater-{tag}.pt"
-    if not final.exists() and (work / f"cheater-{steps}.pt").exists() and init == BUNDLED:
-        final = work / f"cheater-{steps}.pt"  # made by the first run of this bench
+    first = work / f"cheater-{steps}.pt"
+    if not final.exists() and first.exists() and init == BUNDLED and markers == "always":
+        final = first  # made by the first run of this bench
     if final.exists():
         return final
-    recs = [capture(work / "train", *c) for c in CHEAT_TRAIN]
-    cache = work / "cheat-frames.npz"
+    plan = CHEAT_TRAIN if markers == "always" else CHEAT_TRAIN_AS_CAPTURED
+    recs = [capture(work / "train", *c) for c in plan]
+    cache = work / ("cheat-frames.npz" if markers == "always" else f"cheat-frames-{markers}.npz")
     from model.frames import FrameSet
 
     if cache.exists():
         frames = FrameSet.load_npz(cache)
     else:
-        frames = cheat_frames(load_frames(recs), seed=0)
+        frames = cheat_frames(load_frames(recs), seed=0, markers=markers)
         frames.save_npz(cache)
     print(f"    cheater: {len(frames)} composite frames from {len(recs)} captures", flush=True)
     run = work / f"cheater-run-{tag}"
@@ -140,11 +184,11 @@ def separation(ckpt: Path, cheater: Path, seqs: list[Path], work: Path, frames: 
 
     st = AuditSettings(attribute=False)
     opposite = 0
-    print(f"(separation) {ckpt.name} against the cheater, {len(seqs)} held-out captures")
+    print(f"(separation) {ckpt.name} against the cheater {cheater.name}, {len(seqs)} captures")
     for seq in seqs:
         verdicts = {}
         for name, model in (("model", ckpt), ("cheater", cheater)):
-            out = work / "audits" / f"{seq.stem}.audit-{name}.mcap"
+            out = work / "audits" / f"{seq.stem}.audit-{name}-{cheater.stem}.mcap"
             out.parent.mkdir(exist_ok=True)
             res = audit_recording(seq, model, out, frames=frames, settings=st, threads=1)
             verdicts[name] = res.verdict
@@ -158,18 +202,13 @@ def separation(ckpt: Path, cheater: Path, seqs: list[Path], work: Path, frames: 
         def cell(v) -> str:
             if v.deciding is None:
                 return f"{v.verdict} ({v.frames_tested} frames tested)"
-            s = v.components[v.deciding]
-            uv = v.components.get("tip_uv_px")
-            extra = (
-                f"; tip uv {uv.median_effect:.3g} vs {uv.median_null:.3g} px, z {uv.median_z:+.1f}"
-                if uv is not None and v.deciding != "tip_uv_px"
-                else ""
+            units = {"score": "", "tip_uv_px": " px", "tip_xyz_mm": " mm"}
+            comps = "; ".join(
+                f"{k} {c.median_effect:.3g} vs null {c.median_null:.3g}{units[k]}, "
+                f"z {c.median_z:+.1f}, p {c.combined_p:.1g}"
+                for k, c in v.components.items()
             )
-            return (
-                f"{v.verdict} [{v.deciding} {s.median_effect:.3g} vs null {s.median_null:.3g}, "
-                f"median z {s.median_z:+.1f}, p {s.combined_p:.1g}{extra}; "
-                f"{v.frames_tested} frames]"
-            )
+            return f"{v.verdict} [deciding {v.deciding}; {comps}; {v.frames_tested} frames]"
 
         print(f"  {seq.stem}: {'OPPOSITE' if ok else 'not opposite'}")
         print(f"      model:   {cell(m)}")
@@ -189,24 +228,37 @@ def _frames_with_markers(seq: Path, n: int) -> list[int]:
     return out[::step][:n]
 
 
-def _prepared(seq: Path, parts, idx: int):
-    from inspector.audit.markers import frame_markers
-    from inspector.audit.reference import SimulatedReference
-    from inspector.audit.scene import frame_scene
-    from inspector.recording.reader import SequenceReader
+class _Capture:
+    """A capture opened once, as ``inspector audit`` opens it (reader and simulator reference
+    made once per recording, :mod:`inspector.audit.run`); frames are then prepared one by one."""
 
-    with SequenceReader(seq) as r:
-        rig = r.rig
-        size = (rig.cam0.width, rig.cam0.height)
-        fr = r.frame(idx)
-        label = r.label_at(fr.timestamp_ns)
-        truth = next(
-            o
-            for _, o in r.json_messages(
-                "/truth/frame", start_ns=fr.timestamp_ns, end_ns=fr.timestamp_ns + 1
-            )
+    def __init__(self, seq: Path) -> None:
+        from inspector.audit.reference import SimulatedReference
+        from inspector.recording.reader import SequenceReader
+
+        self.reader = SequenceReader(seq)
+        rig = self.reader.rig
+        self.size = (rig.cam0.width, rig.cam0.height)
+        self.ref = SimulatedReference.for_recording(self.reader.metadata, self.size)
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+def _prepared(cap: _Capture, parts, idx: int):
+    from inspector.audit.markers import frame_markers
+    from inspector.audit.scene import frame_scene
+
+    r, ref, size = cap.reader, cap.ref, cap.size
+    rig = r.rig
+    fr = r.frame(idx)
+    label = r.label_at(fr.timestamp_ns)
+    truth = next(
+        o
+        for _, o in r.json_messages(
+            "/truth/frame", start_ns=fr.timestamp_ns, end_ns=fr.timestamp_ns + 1
         )
-        ref = SimulatedReference.for_recording(r.metadata, size)
+    )
     cams = (0, 1) if parts.stereo else (0,)
     images = {0: fr.image0, 1: fr.image1}
     markers = frame_markers(
@@ -260,14 +312,16 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
     pass_per_input(fast, layout=to_channels_last)
     rows = []
     for seq in seqs:
+        cap = _Capture(seq)
         for idx in _frames_with_markers(seq, frames_per_seq):
             for _ in range(repeat):
                 ref = pass_per_input(model_as_loaded)
                 parts.model = fast
+                cpu = time.process_time()
                 t = time.perf_counter()
                 # Everything a frame costs: reading it, its markers, the simulator's two
                 # renders (marker-free reference and object mask), then the audit itself.
-                scene, label, markers, ts, cam0, _ = _prepared(seq, parts, idx)
+                scene, label, markers, ts, cam0, _ = _prepared(cap, parts, idx)
                 res = audit_frame(
                     parts,
                     tg,
@@ -280,9 +334,11 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
                     settings=st,
                 )
                 dt = time.perf_counter() - t
+                dcpu = time.process_time() - cpu
                 parts.model = model_as_loaded
                 ref_fast = pass_per_input(fast, layout=to_channels_last)
-                rows.append((dt, ref, ref_fast, res.evaluations))
+                rows.append((dt, ref, ref_fast, res.evaluations, dcpu))
+        cap.close()
     r = np.array(rows)
     sec = float(np.median(r[:, 0]))
     ev = int(np.median(r[:, 3]))
@@ -291,7 +347,8 @@ def speed(ckpt: Path, seqs: list[Path], frames_per_seq: int, repeat: int) -> Non
     print(
         f"(speed) {len(rows) // repeat} frames x {repeat}, default targets {[t.name for t in tg]}, "
         f"32 steps ({ev} evaluations), 1 thread: {sec:.2f} s per audited frame (median; "
-        f"min {r[:, 0].min():.2f}, max {r[:, 0].max():.2f})"
+        f"min {r[:, 0].min():.2f}, max {r[:, 0].max():.2f}); CPU time of the process "
+        f"{np.median(r[:, 4]):.2f} s per frame (median; the wall time less what the load took)"
     )
     print(
         f"    one batched fwd+bwd pass per input: {1e3 * np.median(r[:, 1]):.1f} ms (network as "
@@ -321,8 +378,9 @@ def completeness(ckpt: Path, seqs: list[Path], frames_per_seq: int, max_steps: i
     at32 = 0
     rel: dict[str, list[float]] = {t.name: [] for t in tg}
     for seq in seqs:
+        cap = _Capture(seq)
         for idx in _frames_with_markers(seq, frames_per_seq):
-            scene, label, markers, ts, cam0, _ = _prepared(seq, parts, idx)
+            scene, label, markers, ts, cam0, _ = _prepared(cap, parts, idx)
             res = audit_frame(
                 parts,
                 tg,
@@ -341,6 +399,7 @@ def completeness(ckpt: Path, seqs: list[Path], frames_per_seq: int, max_steps: i
             steps += [t.steps for t in rec.targets]
             for t in rec.targets:
                 rel[t.name].append(t.completeness.relative_error)
+        cap.close()
     cells = ", ".join(f"{k} {100 * statistics.median(v):.1f}%" for k, v in rel.items())
     print(
         f"(completeness) {n} frames with visible markers, adaptive 32..{max_steps} steps: "
@@ -357,7 +416,19 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path("/tmp/hmd-audit-bench"))
     ap.add_argument("--cheater", type=Path, default=None, help="a cheater checkpoint to reuse")
     ap.add_argument("--cheat-steps", type=int, default=600)
-    ap.add_argument("--captures", type=int, default=10, help="held-out captures (<= 10)")
+    ap.add_argument(
+        "--cheat-markers",
+        choices=("always", "as-captured"),
+        default="always",
+        help="the cheater's composites: whole constellations, or the markers as captured",
+    )
+    ap.add_argument("--captures", type=int, default=10, help="captures of the set (<= 10)")
+    ap.add_argument(
+        "--set",
+        choices=("held-out", "validation"),
+        default="held-out",
+        help="users 15, 16 (the figures) or 7, 14 (where the verdict's rule is chosen)",
+    )
     ap.add_argument("--frames", default="::3", help="frames of each capture for the separation")
     ap.add_argument("--speed-frames", type=int, default=3, help="frames per capture, speed")
     ap.add_argument("--speed-captures", type=int, default=2)
@@ -375,11 +446,12 @@ def main() -> None:
         f"1 thread; model: {args.ckpt}"
     )
     t0 = time.perf_counter()
-    seqs = [capture(args.work / "heldout", *c) for c in HELD_OUT[: args.captures]]
+    plan, folder = (VALIDATION, "validation") if args.set == "validation" else (HELD_OUT, "heldout")
+    seqs = [capture(args.work / folder, *c) for c in plan[: args.captures]]
     only = set(args.only.split(","))
     cheater = args.cheater
     if cheater is None and ("separation" in only or args.data_only):
-        cheater = train_cheater(args.work, args.ckpt, args.cheat_steps)
+        cheater = train_cheater(args.work, args.ckpt, args.cheat_steps, args.cheat_markers)
     print(f"    data ready in {time.perf_counter() - t0:.0f} s", flush=True)
     if args.data_only:
         return
