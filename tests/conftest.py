@@ -21,15 +21,6 @@ import cv2
 import numpy as np
 import pytest
 
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """With pytest-xdist's ``--dist loadgroup`` (the README's test command), each test package
-    runs on one worker, so its session and package fixtures (a simulated capture, a local Ray
-    instance) are built once, not once per worker."""
-    for item in items:
-        item.add_marker(pytest.mark.xdist_group(item.path.parent.name))
-
-
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
     "--no-sandbox",
