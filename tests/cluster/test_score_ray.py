@@ -23,9 +23,9 @@ from .conftest import FRAMES, review_tables
 pytestmark = pytest.mark.slow
 
 
-def _score(db: Path, recordings: list[Path], ckpt: Path, *extra: str) -> int:
+def _score(db: Path, recordings: list[Path], ckpt: Path, *extra: str, batch: int = 4) -> int:
     argv = ["score", *map(str, recordings), "--ckpt", str(ckpt), "--db", str(db)]
-    return main([*argv, "--batch-size", "4", "--threads", "1", *extra])
+    return main([*argv, "--batch-size", str(batch), "--threads", "1", *extra])
 
 
 def _score_actor_pids() -> list[int]:
@@ -86,28 +86,30 @@ def _gone(pid: int, timeout_s: float = 30.0) -> bool:
 def test_score_on_ray_equals_the_local_command_with_an_actor_killed_mid_run(
     ray_instance, labelled: list[Path], ckpt: Path, tmp_path: Path, capsys
 ) -> None:
+    # Batches of 2 frames: 4 chunks of 4 batches for 2 actors, so work is left when the first
+    # chunk is committed and the killer strikes, however fast the machine (with 2 chunks both
+    # actors could finish together, leaving nothing to re-run).
     local = tmp_path / "local.sqlite"
-    assert _score(local, labelled, ckpt) == 0
+    assert _score(local, labelled, ckpt, batch=2) == 0
     capsys.readouterr()
     db = tmp_path / "ray.sqlite"
     killer = ActorKiller(db)
     killer.start()
     try:
-        assert _score(db, labelled, ckpt, "--ray", "--workers", "2") == 0
+        assert _score(db, labelled, ckpt, "--ray", "--workers", "2", batch=2) == 0
     finally:
         killer.stop.set()
         killer.join()
     captured = capsys.readouterr()
     out = captured.out
     assert killer.killed is not None and _gone(killer.killed)
-    # stderr is no terminal: plain progress lines (no bar), one per batch committed (each
-    # batch is 1/8 of the frames, over the 10 % between lines), counted once despite the
-    # re-run chunk, and a last line at 100 %.
+    # stderr is no terminal: plain progress lines (no bar), counted once despite the re-run
+    # chunk, at whole batches, and a last line at 100 %.
     assert "\r" not in captured.err
     lines = [ln for ln in captured.err.splitlines() if ln.startswith("score: ")]
     counts = [int(m[1]) for ln in lines if (m := re.match(r"score: (\d+)/32 frames", ln))]
     assert len(counts) == len(lines) >= 4, captured.err
-    assert counts == sorted(set(counts)) and all(c % 4 == 0 for c in counts)
+    assert counts == sorted(set(counts)) and all(c % 2 == 0 for c in counts)
     assert re.fullmatch(r"score: 32/32 frames \(100 %\) in \d+\.\d s", lines[-1])
     assert killer.scored_at_kill < 2 * FRAMES  # killed mid-run
     want, got = review_tables(local), review_tables(db)
@@ -117,10 +119,10 @@ def test_score_on_ray_equals_the_local_command_with_an_actor_killed_mid_run(
     for rec in labelled:
         assert f"{rec}: {FRAMES} kept frames ({FRAMES} predicted, 0 already scored)" in out
     # Run again (resume): nothing left to predict; the queue re-synced as a local rerun does.
-    assert _score(db, labelled, ckpt, "--ray") == 0
+    assert _score(db, labelled, ckpt, "--ray", batch=2) == 0
     assert f"{FRAMES} kept frames (0 predicted, {FRAMES} already scored)" in capsys.readouterr().out
     shutil.copyfile(local, tmp_path / "again.sqlite")
-    assert _score(tmp_path / "again.sqlite", labelled, ckpt) == 0
+    assert _score(tmp_path / "again.sqlite", labelled, ckpt, batch=2) == 0
     assert review_tables(db) == review_tables(tmp_path / "again.sqlite")
 
 
