@@ -63,7 +63,19 @@ PathLike = str | os.PathLike[str]
 #: (libraries such as torch or OpenCV hide the errno of a failed write).
 LOW_SPACE_BYTES = 64 * 1024
 
-_TMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)(?:\.[0-9a-f]{6})?\.tmp$")
+
+def _temp_pid(entry_name: str, target_name: str) -> int | None:
+    """The writer's pid when ``entry_name`` is a temporary of ``target_name``
+    (``.<target>.<pid>[.<6 hex>].tmp``), else None.
+
+    Matched against the known target name: a pattern guessing the name could read an
+    all-digit hex token (``.x.mcap.32066.699929.tmp``, 6 % of tokens) as the pid and the real
+    pid as part of the name.
+    """
+    m = re.fullmatch(re.escape(f".{target_name}.") + r"(\d+)(?:\.[0-9a-f]{6})?\.tmp", entry_name)
+    return None if m is None else int(m[1])
+
+
 _DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 _DISK_FULL_TEXT = ("no space left on device", "os error 28", "enospc", "disk quota exceeded")
 
@@ -351,8 +363,7 @@ def temporaries_of(target: PathLike) -> list[Path]:
         return []
     found = []
     for entry in entries:
-        m = _TMP_RE.match(entry.name)
-        if m is not None and m["name"] == path.name:
+        if _temp_pid(entry.name, path.name) is not None:
             try:
                 found.append((entry.stat().st_mtime, Path(entry.path)))
             except OSError:
@@ -374,15 +385,15 @@ def remove_stale_temporaries(target: PathLike) -> list[Path]:
     except OSError:
         return removed
     for entry in entries:
-        m = _TMP_RE.match(entry.name)
-        if m is None or m["name"] != path.name or _pid_alive(int(m["pid"])):
+        pid = _temp_pid(entry.name, path.name)
+        if pid is None or _pid_alive(pid):
             continue
         try:
             os.unlink(entry.path)
         except OSError as exc:
             log.debug("cannot remove stale temporary %s: %s", entry.path, exc)
             continue
-        log.info("removed %s, left by process %s that no longer runs", entry.path, m["pid"])
+        log.info("removed %s, left by process %s that no longer runs", entry.path, pid)
         removed.append(Path(entry.path))
     return removed
 

@@ -226,3 +226,19 @@ def test_commit_and_discard_by_hand(tmp_path: Path) -> None:
     out2.tmp.write_bytes(b"zzz")
     out2.discard()
     assert (tmp_path / "x.bin").read_bytes() == b"abc" and _temps(tmp_path) == []
+
+
+def test_a_temporary_whose_token_is_all_digits_is_still_the_targets(tmp_path: Path) -> None:
+    """A writer's temporary is ``.<name>.<pid>.<6 hex>.tmp``; 6 % of tokens are all digits
+    (``.x.mcap.32066.699929.tmp``): still a temporary of x.mcap, of process 32066."""
+    from inspector.outputs import remove_stale_temporaries, temporaries_of
+
+    target = tmp_path / "x.mcap"
+    dead = 2**22 + 12345  # above pid_max: no such process
+    names = [f".x.mcap.{dead}.699929.tmp", f".x.mcap.{dead}.0a1b2c.tmp", f".x.mcap.{dead}.tmp"]
+    for name in names:
+        (tmp_path / name).write_bytes(b"partial")
+    (tmp_path / f".x.mcap.9.{dead}.123456.tmp").write_bytes(b"another target's")
+    assert sorted(p.name for p in temporaries_of(target)) == sorted(names)
+    assert sorted(p.name for p in remove_stale_temporaries(target)) == sorted(names)
+    assert [p.name for p in tmp_path.iterdir()] == [f".x.mcap.9.{dead}.123456.tmp"]

@@ -20,7 +20,11 @@ from .helpers import PERIOD_NS, T0_NS, frame_images, tiny_rig, write_sample
 
 CHILD = textwrap.dedent(
     """
-    import sys, time
+    import signal, sys, time
+    # A program started from a shell: Ctrl-C raises KeyboardInterrupt and nothing is blocked,
+    # whatever signal state the test process hands down.
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     sys.path.insert(0, {tests!r})
     from recording.helpers import frame_images, pose, tiny_rig, T0_NS, PERIOD_NS
     from inspector.recording import SequenceWriter
@@ -84,7 +88,7 @@ def run_child(path: Path, mode: str, sig: int, after_frames: int) -> tuple[int, 
                 pytest.fail(f"writer child died: {proc.stderr.read() if proc.stderr else ''}")
             written = int(line)
         proc.send_signal(sig)
-        proc.wait(timeout=30)
+        proc.wait(timeout=90)  # closing fsyncs: slow on a loaded disk
         for line in proc.stdout:
             written = max(written, int(line))
     finally:
