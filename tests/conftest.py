@@ -82,6 +82,17 @@ def browser(playwright) -> Iterator:
     b.close()
 
 
+@pytest.fixture(autouse=True)
+def _close_leftover_pages(request: pytest.FixtureRequest) -> Iterator[None]:
+    """After a test that used ``browser``, its pages still open are closed: each holds a WebGL
+    context (a failed assertion skips the test's own ``page.close()``), and Chromium drops the
+    oldest contexts beyond its limit, which left a later test's 3D view blank."""
+    yield
+    if "browser" in request.fixturenames:
+        for context in list(request.getfixturevalue("browser").contexts):
+            context.close()
+
+
 #: ``python -c`` code running ``inspector`` with Python's Ctrl-C handler, also when pytest itself
 #: runs with SIGINT ignored (a background job of a non-interactive shell, whose children inherit
 #: the ignored SIGINT): the tests stop servers with SIGINT, as a user's Ctrl-C does.
