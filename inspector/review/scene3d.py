@@ -5,7 +5,10 @@ the labelled tip (green dot) with the hand cube and the labelled tip trajectory 
 neighbouring frames, the predicted tip (orange diamond) with the predicted cube and the error
 vector (red) between the two tips. Nodes that have nothing to show for a frame are hidden, not
 removed; the camera is aimed at the labelled tip once per item (the reviewer may orbit while
-stepping through frames), after the browser has reported its camera (viser needs that first).
+stepping through frames). viser calls ``on_client_connect`` only after the browser's first camera
+message, so a tab's camera can be set from the moment its scene is built (waiting for a later
+camera message raced with the browser: under load its reply to ``set_up_direction`` arrived
+before the tab listened, no other came, and the 3D view stayed unaimed).
 """
 
 from __future__ import annotations
@@ -71,8 +74,6 @@ class ReviewScene:
             "/error", _EMPTY_SEGMENTS, ERROR_COLOR, thickness=0.003, visible=False
         )
         self._aimed_item: int | None = None
-        self._aim: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
-        self._camera_known = False
 
     def hide(self) -> None:
         """Nothing to show (empty queue, no label): every node hidden."""
@@ -133,19 +134,6 @@ class ReviewScene:
         self.error.visible = ok
         if self._aimed_item != item_id:
             self._aimed_item = item_id
-            self._aim = (gt + AIM_OFFSET, gt)
-            self._apply_aim()
-
-    def camera_reported(self) -> None:
-        """The browser reported its camera: a pending aim can be applied now."""
-        self._camera_known = True
-        self._apply_aim()
-
-    def _apply_aim(self) -> None:
-        if self._aim is None or not self._camera_known:
-            return
-        position, look_at = self._aim
-        self._aim = None
-        # viser moves look_at along with position, so position goes first.
-        self._client.camera.position = position
-        self._client.camera.look_at = look_at
+            # viser moves look_at along with position, so position goes first.
+            self._client.camera.position = gt + AIM_OFFSET
+            self._client.camera.look_at = gt

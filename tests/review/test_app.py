@@ -134,6 +134,40 @@ def test_review_flow_decisions_are_stored(app: ReviewApp, db: Path, browser) -> 
     page.close()
 
 
+def test_3d_view_is_aimed_when_the_tab_is_slow_to_build(
+    app: ReviewApp, browser, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The browser answers the scene's first messages while a loaded server is still building
+    the tab (here made slow on purpose): the camera is aimed at the item all the same."""
+    import numpy as np
+
+    from inspector.review import session
+    from inspector.review.scene3d import AIM_OFFSET
+
+    class SlowScene(session.ReviewScene):
+        def __init__(self, client) -> None:
+            super().__init__(client)
+            time.sleep(1.5)  # the browser's reply to set_up_direction arrives meanwhile
+
+    monkeypatch.setattr(session, "ReviewScene", SlowScene)
+    page = new_page(browser, app.url)
+    current_item(page)
+
+    def aimed() -> bool:
+        tabs = list(app._tabs.values())
+        if not tabs or not tabs[0].scene.gt_tip.visible:
+            return False
+        gt = np.asarray(tabs[0].scene.gt_tip.points[0], np.float64)
+        cam = tabs[0].client.camera
+        return bool(
+            np.allclose(cam.look_at, gt, atol=1e-4)
+            and np.allclose(cam.position, gt + AIM_OFFSET, atol=1e-4)
+        )
+
+    wait_until(aimed, what="the 3D camera aimed at the item's labelled tip")
+    page.close()
+
+
 def test_invalid_on_part_of_a_stretch(app: ReviewApp, db: Path, browser) -> None:
     page = new_page(browser, app.url)
     first = current_item(page)
