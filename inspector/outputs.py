@@ -32,6 +32,7 @@ import math
 import os
 import re
 import secrets
+import signal
 import stat
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
@@ -209,13 +210,28 @@ def check_output(
         raise InputError("output folder is not writable", path=folder)
     if probe:
         # os.access says yes to root everywhere, /proc included: creating a file tells.
+        # Ctrl-C / SIGTERM wait until the probe is gone: a process stopped between the two
+        # calls (preempted there on a loaded machine) left it behind.
         tmp = _temp_name(path)
-        try:
-            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
-        except OSError as exc:
-            raise _os_error(exc, Path(target)) from None
-        os.unlink(tmp)
+        with _signals_held():
+            try:
+                os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+            except OSError as exc:
+                raise _os_error(exc, Path(target)) from None
+            os.unlink(tmp)
     return path
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM are held for this thread inside (delivered on the way out); the
+    thread's signal mask is restored as it was."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def check_outputs(

@@ -225,33 +225,36 @@ class SequenceWriter:
                 )
             records.append((name, self._encode_meta(name, record)))
 
-        self._out = AtomicOutput(self.path, inputs=inputs, clean_stale=clean_stale)
-        self._closed = False
-        try:
-            self._fh = open(self._out.tmp, "wb")  # closed in close()
-        except OSError as exc:
-            self._closed = True
-            self._out.discard()
-            raise self._io_error(exc) from None
-        self._mcap = McapWriter(
-            self._fh, chunk_size=_NO_CHUNK_LIMIT, compression=_COMPRESSION[compression]
-        )
-        self._schemas: dict[tuple[str, str, bytes], int] = {}
-        self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema name)
-        self._static_written = rig is None
-        self._num_frames = 0
-        self._last_frame_ns = -1
-        self._last_log_ns = -1
-        self._messages = 0
-        self._last_flush = time.monotonic()
-        self._chunk_bytes = 0
-        self._chunk_lo = self._chunk_hi = 0
-        with self._io():
-            self._mcap.start(profile="", library=f"hmd-inspector/{__version__}")
-            for name, record in records:
-                self._add_metadata_record(name, record)
-            self._fh.flush()
-        _signals.register(self)
+        # From the temporary's creation until the writer is registered, Ctrl-C and SIGTERM wait
+        # (`_signals.busy`): a SIGTERM in between killed the process with the temporary left.
+        with _signals.busy():
+            self._out = AtomicOutput(self.path, inputs=inputs, clean_stale=clean_stale)
+            self._closed = False
+            try:
+                self._fh = open(self._out.tmp, "wb")  # closed in close()
+            except OSError as exc:
+                self._closed = True
+                self._out.discard()
+                raise self._io_error(exc) from None
+            self._mcap = McapWriter(
+                self._fh, chunk_size=_NO_CHUNK_LIMIT, compression=_COMPRESSION[compression]
+            )
+            self._schemas: dict[tuple[str, str, bytes], int] = {}
+            self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema name)
+            self._static_written = rig is None
+            self._num_frames = 0
+            self._last_frame_ns = -1
+            self._last_log_ns = -1
+            self._messages = 0
+            self._last_flush = time.monotonic()
+            self._chunk_bytes = 0
+            self._chunk_lo = self._chunk_hi = 0
+            with self._io():
+                self._mcap.start(profile="", library=f"hmd-inspector/{__version__}")
+                for name, record in records:
+                    self._add_metadata_record(name, record)
+                self._fh.flush()
+            _signals.register(self)
 
     # ---------------------------------------------------------------------------------------
     # Context manager and closing

@@ -207,3 +207,74 @@ def test_opening_a_writer_leaves_the_signal_handlers_alone(tmp_path: Path) -> No
     with closing_writers_on_signals():
         assert signal.getsignal(signal.SIGTERM) is not before[signal.SIGTERM]
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+OPENING_CHILD = textwrap.dedent(
+    """
+    import pathlib, signal, sys, time
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+    from inspector.recording import writer
+    from inspector.recording._signals import closing_writers_on_signals
+
+    start = writer.McapWriter.start
+
+    def slow_start(self, *args, **kwargs):  # the fault: a writer slow to open (a loaded machine)
+        pathlib.Path(sys.argv[2]).touch()
+        time.sleep(3)
+        return start(self, *args, **kwargs)
+
+    writer.McapWriter.start = slow_start
+    with closing_writers_on_signals():
+        with writer.SequenceWriter(sys.argv[1], kind="audit", sequence_id="s", keep_partial=False):
+            time.sleep(60)
+    """
+)
+
+
+def test_sigterm_while_a_writer_opens_leaves_no_temporary(tmp_path: Path) -> None:
+    """SIGTERM after the temporary exists but before the writer is registered: the signal waits
+    for the registration, then ends the writer like any other (``keep_partial=False``: nothing
+    is left at -o or beside it)."""
+    out, marker = tmp_path / "out" / "x.audit-m.mcap", tmp_path / "opening"
+    out.parent.mkdir()
+    proc = subprocess.Popen([sys.executable, "-c", OPENING_CHILD, str(out), str(marker)])
+    try:
+        deadline = time.monotonic() + 120
+        while not marker.exists():
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        assert [p.name.endswith(".tmp") for p in out.parent.iterdir()] == [True]
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=120) == -signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert list(out.parent.iterdir()) == []
+
+
+def test_the_output_probe_holds_signals_until_it_is_gone(tmp_path: Path) -> None:
+    """`check_output`'s probe (created, then removed) cannot be left by a signal between the two."""
+    from inspector import outputs
+
+    seen: list[list[str]] = []
+
+    def handler(_sig, _frame) -> None:
+        seen.append(sorted(p.name for p in tmp_path.iterdir()))
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    real_open = outputs.os.open
+
+    def open_then_signal(*args, **kwargs):  # the fault: SIGTERM right after the probe exists
+        fd = real_open(*args, **kwargs)
+        signal.raise_signal(signal.SIGTERM)
+        return fd
+
+    try:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(outputs.os, "open", open_then_signal)
+            outputs.check_output(tmp_path / "x.json")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert seen == [[]]  # delivered once the probe was removed
+    assert list(tmp_path.iterdir()) == []
