@@ -3,6 +3,7 @@ CLI's audit of one, written once per session."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +38,19 @@ class AuditFixture:
     ckpt_2d: Path
     sequence_id: str
     sequence_id_never: str
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread() -> Iterator[None]:
+    """Every audit test runs torch on one intra-op thread (restored after): fixed results, and
+    on a loaded two-core machine two OpenMP threads spin-wait for each other, which cost the
+    sliced-network test 12 s of CPU instead of 0.6 s."""
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(prev)
 
 
 def write_checkpoint(path: Path, variant: str, seed: int) -> Path:
