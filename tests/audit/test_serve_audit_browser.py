@@ -1,5 +1,5 @@
-"""`inspector serve --audit` driven from real headless Chromium: the audit panel, its heatmap and
-the painted-out markers."""
+"""`inspector serve --audit` driven from real headless Chromium: the audit panel, its heatmap, the
+painted-out markers and the file's strings shown as text."""
 
 from __future__ import annotations
 
@@ -20,41 +20,6 @@ def _wait_changed(page, image_of, label: str, before: np.ndarray, min_diff: floa
             return after
         page.wait_for_timeout(200)
     raise AssertionError(f"the {label} image did not change")
-
-
-@pytest.mark.browser
-def test_serve_audit_panel_heatmap_and_painted_out_markers(
-    audit_fixture, audit_file, browser, inspector_server, image_of
-) -> None:
-    server = inspector_server(
-        ["serve", str(audit_fixture.seq), "--audit", str(audit_file), "--port", str(free_port())]
-    )
-    try:
-        page = browser.new_page(viewport={"width": 1400, "height": 1400})
-        page.goto(server.url)
-        page.get_by_text(re.compile(r"frame 0 / 5")).first.wait_for(timeout=30_000)
-        # The panel: its folder, the verdict in words, the effect against its null.
-        page.get_by_text("Marker audit", exact=True).first.wait_for(timeout=10_000)
-        page.get_by_text("not enough visible markers", exact=False).first.wait_for(timeout=10_000)
-        assert page.get_by_text(re.compile(r"4 frames audited")).count() == 1
-        assert page.get_by_text("markers painted out vs the null", exact=False).count() >= 1
-        page.get_by_text(re.compile(r"frame 0 · anchor \d+")).first.wait_for(timeout=20_000)
-        page.wait_for_timeout(500)  # the image may arrive just after the text
-        with_heat = image_of(page, "cam0 (fisheye)").astype(int)
-        # Heatmap off: the same frame's image without the blended colours.
-        page.get_by_label("heatmap").first.click()
-        without = _wait_changed(page, image_of, "cam0 (fisheye)", with_heat, 0.5).astype(int)
-        diff = np.abs(with_heat - without).max(axis=2)
-        assert (diff > 40).mean() > 0.001, "the heatmap barely changed the image"
-        chroma = lambda im: im.max(axis=2) - im.min(axis=2)  # noqa: E731
-        assert chroma(with_heat).mean() > chroma(without).mean() + 0.5
-        # Markers painted out: the bright markers leave the image.
-        page.get_by_label("markers painted out").first.click()
-        painted = _wait_changed(page, image_of, "cam0 (fisheye)", without, 0.01).astype(int)
-        assert painted.max() < without.max() or (painted >= 250).sum() < (without >= 250).sum()
-        page.close()
-    finally:
-        assert server.stop() == 0
 
 
 def test_serve_refuses_an_audit_of_another_sequence(
@@ -117,9 +82,12 @@ def _hostile_copy(src: Path, dst: Path) -> None:
 
 
 @pytest.mark.browser
-def test_audit_panel_shows_file_strings_as_text(
-    audit_fixture, audit_file, tmp_path: Path, browser, inspector_server
+def test_serve_audit_panel_strings_as_text_heatmap_and_painted_out_markers(
+    audit_fixture, audit_file, tmp_path: Path, browser, inspector_server, image_of
 ) -> None:
+    """One server, one page (each costs seconds of a loaded machine): an audit file whose
+    strings carry markup is shown as text; the panel's verdict, effect and frame table; the
+    heatmap and the painted-out markers toggle the image."""
     hostile = tmp_path / "seq.audit-evil.mcap"
     _hostile_copy(audit_file, hostile)
     server = inspector_server(
@@ -129,6 +97,12 @@ def test_audit_panel_shows_file_strings_as_text(
         page = browser.new_page(viewport={"width": 1400, "height": 1400})
         page.goto(server.url)
         page.get_by_text(re.compile(r"frame 0 / 5")).first.wait_for(timeout=30_000)
+        # The panel: its folder, the verdict in words, the effect against its null.
+        page.get_by_text("Marker audit", exact=True).first.wait_for(timeout=10_000)
+        page.get_by_text("not enough visible markers", exact=False).first.wait_for(timeout=10_000)
+        assert page.get_by_text(re.compile(r"4 frames audited")).count() == 1
+        assert page.get_by_text("markers painted out vs the null", exact=False).count() >= 1
+        # The file's strings, markup and all, as text.
         page.get_by_text(re.compile(r"CKPT` <iframe srcdoc=.*BASE` <iframe")).first.wait_for()
         # frame 0 is audited: its table of targets
         page.get_by_text(re.compile(r"frame 0 · anchor \d+")).first.wait_for(timeout=20_000)
@@ -139,6 +113,20 @@ def test_audit_panel_shows_file_strings_as_text(
         assert page.locator("iframe").count() == 0
         assert page.url.rstrip("/") == server.url.rstrip("/")
         assert page.get_by_role("button", name="play ▶").is_visible()
+        page.wait_for_timeout(500)  # the image may arrive just after the text
+        with_heat = image_of(page, "cam0 (fisheye)").astype(int)
+        # Heatmap off: the same frame's image without the blended colours.
+        page.get_by_label("heatmap").first.click()
+        without = _wait_changed(page, image_of, "cam0 (fisheye)", with_heat, 0.5).astype(int)
+        diff = np.abs(with_heat - without).max(axis=2)
+        assert (diff > 40).mean() > 0.001, "the heatmap barely changed the image"
+        chroma = lambda im: im.max(axis=2) - im.min(axis=2)  # noqa: E731
+        assert chroma(with_heat).mean() > chroma(without).mean() + 0.5
+        # Markers painted out: the bright markers leave the image.
+        page.get_by_label("markers painted out").first.click()
+        painted = _wait_changed(page, image_of, "cam0 (fisheye)", without, 0.01).astype(int)
+        assert painted.max() < without.max() or (painted >= 250).sum() < (without >= 250).sum()
+        assert page.evaluate("() => window.__pwned === undefined")  # nor after the redraws
         page.close()
     finally:
         assert server.stop() == 0

@@ -131,32 +131,3 @@ def test_viser_panel(audit_file, audit_fixture):
             assert not np.array_equal(panel.overlay(0, 2, img), out)  # the marker disks remain
     finally:
         server.stop()
-
-
-@pytest.mark.browser
-def test_viser_panel_in_chromium(audit_file, browser):
-    """The panel renders in a real headless Chromium: verdict, effect plot, frame numbers."""
-    import viser
-
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        with AuditReader(audit_file) as r:
-            data = AuditLayerData(r.records, lambda ts: r.maps(ts).maps, r.meta, r.result)
-            panel = AuditViserPanel(server, data)
-            panel.set_frame(2)
-            page = browser.new_page()
-            try:
-                page.goto(f"http://127.0.0.1:{server.get_port()}/")
-                page.get_by_text("Marker audit").first.wait_for(timeout=30_000)
-                page.get_by_text("not enough visible markers", exact=False).first.wait_for(
-                    timeout=30_000
-                )
-                page.get_by_text("markers painted out vs the null", exact=False).first.wait_for(
-                    timeout=30_000
-                )
-                page.get_by_text("frame 2", exact=False).first.wait_for(timeout=30_000)
-                assert page.get_by_text("markers painted out").count() >= 1
-            finally:
-                page.close()
-    finally:
-        server.stop()
