@@ -30,15 +30,19 @@ cheater's training data nothing but the markers carries the tip's position.
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import torch
 
+from .anchorslice import sliced_targets
 from .engine import compute_shares
+from .fastnet import audit_network
 from .ig import BaselineKind, integrated_gradients, make_baseline
 from .markers import Marker
 from .targets import AnchoredTargets, AuditTarget, resolve_targets, select_anchor, uvz_field_names
@@ -247,6 +251,7 @@ def _audit_frames(
     parts, imgs, marks, *, steps: int, dilate_px: float, baseline: BaselineKind = "blur"
 ) -> tuple[np.ndarray, np.ndarray]:
     net = parts.model
+    fast = audit_network(net)  # IG on the folded, anchor-sliced network, as the audit runs it
     targets = [
         AuditTarget("score", None, None),
         AuditTarget("t_u0", 0, 0),
@@ -261,9 +266,8 @@ def _audit_frames(
         a, _ = select_anchor(out.cls_logits[0])
         dec = parts.field_coder.decode(out.field_regression[0, a : a + 1], parts.anchors[a : a + 1])
         uvs.append(dec["tip_uv0"][0].numpy())
-        res = integrated_gradients(
-            AnchoredTargets(net, a, targets), x, make_baseline(x, baseline), steps=steps
-        )
+        fn = sliced_targets(fast, a, targets) or AnchoredTargets(fast, a, targets)
+        res = integrated_gradients(fn, x, make_baseline(x, baseline), steps=steps)
         markers = [
             Marker(0, k, (float(u), float(v)), 1.25, True, "truth") for k, (u, v) in enumerate(m)
         ]
@@ -327,6 +331,24 @@ def _run_self_check(
 # The cheater against a given (e.g. the bundled) checkpoint, on the same frames
 
 
+def _own_input(parts, h: int, w: int) -> tuple[Callable[[np.ndarray], torch.Tensor], float]:
+    """How a checkpoint reads an (h, w) float test frame in [0, 1]: resized (bilinear) to its
+    input size and, for a stereo variant, given as both cameras (a zero-disparity pair).
+
+    Returns:
+        (frame → (C, H, W) float32 input, the input's pixels per frame pixel, W / w).
+    """
+    H, W = parts.model.image_size  # the network's own (small_2d's config keeps the default)
+    channels = 2 if parts.stereo else 1
+
+    def prep(frame: np.ndarray) -> torch.Tensor:
+        f = np.asarray(frame, np.float32)
+        big = f if (H, W) == (h, w) else cv2.resize(f, (W, H), interpolation=cv2.INTER_LINEAR)
+        return torch.from_numpy(np.repeat(big[None], channels, axis=0).copy())
+
+    return prep, W / w
+
+
 def audit_reference(
     parts, imgs: np.ndarray, marks: np.ndarray, *, steps: int, dilate_px: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -343,24 +365,24 @@ def audit_reference(
         (u, v), pixels of the test frames.
     """
     net = parts.model
-    H, W = parts.config.image_size
+    fast = audit_network(net)  # IG on the folded, anchor-sliced network, as the audit runs it
+    H, W = parts.model.image_size
     h, w = imgs.shape[-2:]
     channels = 2 if parts.stereo else 1
     names = uvz_field_names(parts.field_coder.components)
     targets = resolve_targets(["score", "t_u0", "t_v0"], names, variant=parts.config.variant)
     scale = 0.5 * (W / w + H / h)
+    prep, _ = _own_input(parts, h, w)
     out, uvs = [], []
     for x_np, m in zip(imgs, marks, strict=True):
-        big = cv2.resize(x_np[0], (W, H), interpolation=cv2.INTER_LINEAR)
-        x = torch.from_numpy(np.repeat(big[None], channels, axis=0).copy())
+        x = prep(x_np[0])
         with torch.no_grad():
             raw = net(x[None])
         a, _ = select_anchor(raw.cls_logits[0])
         dec = parts.field_coder.decode(raw.field_regression[0, a : a + 1], parts.anchors[a : a + 1])
         uvs.append(dec["tip_uv0"][0].numpy() * np.array([w / W, h / H]))
-        res = integrated_gradients(
-            AnchoredTargets(net, a, targets), x, make_baseline(x, "blur"), steps=steps
-        )
+        fn = sliced_targets(fast, a, targets) or AnchoredTargets(fast, a, targets)
+        res = integrated_gradients(fn, x, make_baseline(x, "blur"), steps=steps)
         markers = [
             Marker(c, k, (float(u), float(v)), 1.25, True, "truth")
             for c in range(channels)
@@ -460,6 +482,10 @@ def counterfactual_verdict(
     self-check's test frames: the markers painted out against random disks of the hand and the
     stick (the frames' ``masks``), the matched detection overlapping the hand box (HAND_BOX).
 
+    Any SSD-AF checkpoint reads the frames at its own input (:func:`audit_reference`'s
+    resizing, both cameras for a stereo variant); the effects are in frame pixels, the
+    verdict's tip threshold is read at the frames' width.
+
     Returns:
         (``AuditVerdict``, list of the frames' ``Counterfactual``).
     """
@@ -468,6 +494,11 @@ def counterfactual_verdict(
     from .verdict import verdict_of
 
     parts.model.eval()
+    # The folded copy the audit runs (exact to float32 round-off); the caller's parts unchanged.
+    parts = copy.copy(parts)
+    parts.model = audit_network(parts.model)
+    h, w = np.asarray(imgs).shape[-2:] if len(imgs) else (0, 0)
+    to_input, s = _own_input(parts, h, w)
     cfs = []
     for i, (x_np, tip, m, mask) in enumerate(zip(imgs, tips, marks, masks, strict=True)):
         img8 = np.clip(np.rint(x_np[0] * 255.0), 0, 255).astype(np.uint8)
@@ -483,10 +514,10 @@ def counterfactual_verdict(
         )
 
         def prep(images) -> torch.Tensor:
-            return torch.from_numpy(images[0][None].astype(np.float32) / 255.0)
+            return to_input(images[0].astype(np.float32) / 255.0)
 
         du0, dv0, du1, dv1 = HAND_BOX
-        box = [tip[0] + du0, tip[1] + dv0, tip[0] + du1, tip[1] + dv1]
+        box = [s * (tip[0] + du0), s * (tip[1] + dv0), s * (tip[0] + du1), s * (tip[1] + dv1)]
         cfs.append(
             run_counterfactual(
                 parts,
@@ -494,7 +525,7 @@ def counterfactual_verdict(
                 box,
                 cams=(0,),
                 model_input=prep,
-                scale=1.0,
+                scale=1.0 / s,
                 cam0_full=None,
                 null_sets=null_sets,
                 rng=np.random.default_rng([seed, i]),

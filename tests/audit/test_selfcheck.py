@@ -1,5 +1,6 @@
-"""It must be able to tell: a model that reads the markers and one that does not get opposite
-verdicts from the counterfactual test; the old marker share is kept against the bundled model."""
+"""It must be able to tell: a model that reads the markers and one that does not (the bundled
+SSD-AF-Stereo3D) get opposite verdicts from the counterfactual test; the old marker share is
+kept against the bundled model. Both slow tests share the cheater and the bundled model."""
 
 from __future__ import annotations
 
@@ -61,19 +62,21 @@ def cheater() -> _Cheat:
     return _Cheat(parts, imgs, tips, marks, shares)
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not BUNDLED.is_file(), reason="no bundled checkpoint")
-def test_cheater_share_clearly_above_the_bundled_model(cheater: _Cheat):
+@pytest.fixture(scope="module")
+def bundled():
+    """The bundled SSD-AF-Stereo3D's parts (loaded once for the module), model in eval mode."""
+    if not BUNDLED.is_file():
+        pytest.skip("no bundled checkpoint")
     from model.checkpoint import load_parts
 
     parts, _ = load_parts(BUNDLED)
     parts.model.eval()
-    prev = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        ref, uv = audit_reference(parts, cheater.imgs, cheater.marks, steps=16, dilate_px=2.0)
-    finally:
-        torch.set_num_threads(prev)
+    return parts
+
+
+@pytest.mark.slow
+def test_cheater_share_clearly_above_the_bundled_model(cheater: _Cheat, bundled):
+    ref, uv = audit_reference(bundled, cheater.imgs, cheater.marks, steps=16, dilate_px=2.0)
     # The bundled model finds the hand on these frames: its low share is not from looking away.
     assert np.median(np.linalg.norm(uv - cheater.tips, axis=1)) < 10.0
     # Measured (bench/RESULTS.md): cheater median 13.97, bundled Stereo3D 2.04 (session-2 bundle).
@@ -82,22 +85,18 @@ def test_cheater_share_clearly_above_the_bundled_model(cheater: _Cheat):
 
 
 @pytest.mark.slow
-def test_cheater_and_honest_models_get_opposite_verdicts(cheater: _Cheat):
+def test_cheater_and_the_bundled_model_get_opposite_verdicts(cheater: _Cheat, bundled):
     """The counterfactual test on the self-check's frames (hand at the tip, markers at the fixed
-    offset): painting the markers out against painting as much of the hand out. Measured
-    (bench/RESULTS.md): cheater tip uv 20.7 px against a null of 1.8 px, median z +21,
-    combined p 2e-4; honest 1.3 against 1.2 px, median z 0.0, combined p 0.67."""
-    prev = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        honest = train_model("honest", steps=120, batch=16, seed=7)
-        cheat = cheater.parts
-        masks: list[np.ndarray] = []
-        imgs, tips, marks = make_frames(8, "test", seed=999, masks=masks)
-        v_cheat, _ = counterfactual_verdict(cheat, imgs, tips, marks, masks)
-        v_honest, _ = counterfactual_verdict(honest, imgs, tips, marks, masks)
-    finally:
-        torch.set_num_threads(prev)
+    offset): painting the markers out against painting as much of the hand out. The honest
+    model is the bundled SSD-AF-Stereo3D, reading the frames at its own input (as
+    ``audit_reference`` does). Measured (bench/RESULTS.md, 2026-12-18): cheater tip uv 20.7 px
+    against a null of 1.8 px, median z +21, combined p 2e-4; bundled 0.06 against 0.71 px,
+    median z -1.4, combined p 1.0 (the small honest model trained here before: 1.3 against
+    1.2 px, z 0.0, p 0.67)."""
+    masks: list[np.ndarray] = []
+    imgs, tips, marks = make_frames(8, "test", seed=999, masks=masks)
+    v_cheat, _ = counterfactual_verdict(cheater.parts, imgs, tips, marks, masks)
+    v_honest, _ = counterfactual_verdict(bundled, imgs, tips, marks, masks)
     assert v_cheat.verdict == DRIVE, v_cheat.lines()
     assert v_honest.verdict == NO_EVIDENCE, v_honest.lines()
     c, h = v_cheat.components["tip_uv_px"], v_honest.components["tip_uv_px"]
