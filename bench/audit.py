@@ -10,6 +10,11 @@ Everything runs on ONE torch thread and prints figures measured in this run:
     on frames where the markers carry the answer (:mod:`inspector.audit.cheat`: the markers of
     frame A on the image of another frame B, labelled with A), from training users' captures.
     Printed per capture: both verdicts, the deciding component's effect, null and z.
+    ``--jobs N`` runs the audits in N worker processes (one torch thread each; the same calls).
+    The default cheater (``--cheat-markers always``, whole constellations) is the one chosen on
+    validation users 7, 14: the two trained on the markers as captured (``as-captured`` from
+    the bundle, ``always+as-captured`` from it) read the markers on fewer validation captures
+    (2 and 5 of 10 against 6 of 10, bench/RESULTS.md).
 (speed) Seconds per audited frame for the default targets (score, t_u0, t_v0, t_z0) at 32 steps
     (no refinement): everything a frame costs (reading it and its markers, the simulator's
     marker-free render and object mask, the matched detection, the counterfactual with its 32
@@ -27,7 +32,8 @@ The verdict's thresholds (:mod:`inspector.audit.verdict`) are chosen on VALIDATI
 (users 7 and 14, ``--set validation``) and the held-out figure is read once with them.
 
 Usage: ``.venv/bin/python bench/audit.py [--ckpt CKPT] [--work DIR] [--cheater CKPT]
-[--only separation,speed,completeness] [--captures 10] [--cheat-steps 600]``. ``--work`` keeps the
+[--only separation,speed,completeness] [--captures 10] [--cheat-steps 600] [--jobs 3]
+[--set validation] [--models cheater]``. ``--work`` keeps the
 simulated captures and the cheater between runs (default /tmp/hmd-audit-bench).
 """
 
@@ -178,28 +184,64 @@ def train_cheater(work: Path, init: Path, steps: int, markers: str = "always") -
     return final
 
 
-def separation(ckpt: Path, cheater: Path, seqs: list[Path], work: Path, frames: str) -> None:
+def _audit_one(seq: Path, model: Path, out: Path, frames: str):
+    """One ``inspector audit --no-ig`` of ``seq`` (a worker process's job): its verdict."""
     from inspector.audit.engine import AuditSettings
     from inspector.audit.run import audit_recording
 
-    st = AuditSettings(attribute=False)
+    torch.set_num_threads(1)
+    res = audit_recording(
+        seq, model, out, frames=frames, settings=AuditSettings(attribute=False), threads=1
+    )
+    return res.verdict
+
+
+def separation(
+    ckpt: Path,
+    cheater: Path,
+    seqs: list[Path],
+    work: Path,
+    frames: str,
+    jobs: int = 1,
+    models: tuple[str, ...] = ("model", "cheater"),
+) -> None:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    print(
+        f"(separation) {ckpt.name} against the cheater {cheater.name}, {len(seqs)} captures, "
+        f"{jobs} job(s) of 1 thread"
+    )
+    (work / "audits").mkdir(exist_ok=True)
+    runs = [
+        (seq, name, model, work / "audits" / f"{seq.stem}.audit-{name}-{cheater.stem}.mcap")
+        for seq in seqs
+        for name, model in (("model", ckpt), ("cheater", cheater))
+        if name in models
+    ]
+    for *_, out in runs:
+        out.unlink(missing_ok=True)  # a fresh audit each run
+    if jobs > 1:
+        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = [pool.submit(_audit_one, seq, m, out, frames) for seq, _, m, out in runs]
+            got = [f.result() for f in futs]
+    else:
+        got = [_audit_one(seq, m, out, frames) for seq, _, m, out in runs]
+    verdicts = {(seq, name): v for (seq, name, _, _), v in zip(runs, got, strict=True)}
     opposite = 0
-    print(f"(separation) {ckpt.name} against the cheater {cheater.name}, {len(seqs)} captures")
     for seq in seqs:
-        verdicts = {}
-        for name, model in (("model", ckpt), ("cheater", cheater)):
-            out = work / "audits" / f"{seq.stem}.audit-{name}-{cheater.stem}.mcap"
-            out.parent.mkdir(exist_ok=True)
-            res = audit_recording(seq, model, out, frames=frames, settings=st, threads=1)
-            verdicts[name] = res.verdict
-        m, c = verdicts["model"], verdicts["cheater"]
+        m, c = verdicts.get((seq, "model")), verdicts.get((seq, "cheater"))
         ok = (
-            m.verdict == "no evidence that markers drive predictions"
+            m is not None
+            and c is not None
+            and m.verdict == "no evidence that markers drive predictions"
             and c.verdict == "markers drive predictions"
         )
         opposite += ok
 
         def cell(v) -> str:
+            if v is None:
+                return "not audited in this run (--models)"
             if v.deciding is None:
                 return f"{v.verdict} ({v.frames_tested} frames tested)"
             units = {"score": "", "tip_uv_px": " px", "tip_xyz_mm": " mm"}
@@ -213,7 +255,8 @@ def separation(ckpt: Path, cheater: Path, seqs: list[Path], work: Path, frames: 
         print(f"  {seq.stem}: {'OPPOSITE' if ok else 'not opposite'}")
         print(f"      model:   {cell(m)}")
         print(f"      cheater: {cell(c)}")
-    print(f"  opposite verdicts in {opposite} of {len(seqs)} captures", flush=True)
+    if len(models) == 2:
+        print(f"  opposite verdicts in {opposite} of {len(seqs)} captures", flush=True)
 
 
 def _frames_with_markers(seq: Path, n: int) -> list[int]:
@@ -417,10 +460,25 @@ def main() -> None:
     ap.add_argument("--cheater", type=Path, default=None, help="a cheater checkpoint to reuse")
     ap.add_argument("--cheat-steps", type=int, default=600)
     ap.add_argument(
+        "--cheat-init",
+        type=Path,
+        default=None,
+        help="the checkpoint the cheater is fine-tuned from (default --ckpt)",
+    )
+    ap.add_argument(
         "--cheat-markers",
-        choices=("always", "as-captured"),
+        choices=("always", "as-captured", "always+as-captured"),
         default="always",
-        help="the cheater's composites: whole constellations, or the markers as captured",
+        help="the cheater's composites: whole constellations, the markers as captured, or "
+        "whole constellations then (--cheat-steps2 more steps) the markers as captured",
+    )
+    ap.add_argument(
+        "--cheat-steps2", type=int, default=300, help="steps of always+as-captured's second stage"
+    )
+    ap.add_argument(
+        "--models",
+        default="model,cheater",
+        help="separation: which of the two to audit (model, cheater or both)",
     )
     ap.add_argument("--captures", type=int, default=10, help="captures of the set (<= 10)")
     ap.add_argument(
@@ -430,6 +488,9 @@ def main() -> None:
         help="users 15, 16 (the figures) or 7, 14 (where the verdict's rule is chosen)",
     )
     ap.add_argument("--frames", default="::3", help="frames of each capture for the separation")
+    ap.add_argument(
+        "--jobs", type=int, default=1, help="separation: audits in parallel (1 thread each)"
+    )
     ap.add_argument("--speed-frames", type=int, default=3, help="frames per capture, speed")
     ap.add_argument("--speed-captures", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=2)
@@ -451,12 +512,18 @@ def main() -> None:
     only = set(args.only.split(","))
     cheater = args.cheater
     if cheater is None and ("separation" in only or args.data_only):
-        cheater = train_cheater(args.work, args.ckpt, args.cheat_steps, args.cheat_markers)
+        init = args.cheat_init or args.ckpt
+        if args.cheat_markers == "always+as-captured":
+            first = train_cheater(args.work, init, args.cheat_steps, "always")
+            cheater = train_cheater(args.work, first, args.cheat_steps2, "as-captured")
+        else:
+            cheater = train_cheater(args.work, init, args.cheat_steps, args.cheat_markers)
     print(f"    data ready in {time.perf_counter() - t0:.0f} s", flush=True)
     if args.data_only:
         return
     if "separation" in only:
-        separation(args.ckpt, cheater, seqs, args.work, args.frames)
+        models = tuple(m for m in ("model", "cheater") if m in args.models.split(","))
+        separation(args.ckpt, cheater, seqs, args.work, args.frames, args.jobs, models)
     if "speed" in only:
         speed(args.ckpt, seqs[: args.speed_captures], args.speed_frames, args.repeat)
     if "completeness" in only:
