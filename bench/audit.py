@@ -12,9 +12,9 @@ Everything runs on ONE torch thread and prints figures measured in this run:
     Printed per capture: both verdicts, the deciding component's effect, null and z.
     ``--jobs N`` runs the audits in N worker processes (one torch thread each; the same calls).
     The default cheater (``--cheat-markers always``, whole constellations) is the one chosen on
-    validation users 7, 14: the two trained on the markers as captured (``as-captured`` from
-    the bundle, ``always+as-captured`` from it) read the markers on fewer validation captures
-    (2 and 5 of 10 against 6 of 10, bench/RESULTS.md).
+    validation users 7, 14: the two trained on the markers as captured (``as-captured``,
+    fine-tuned from the bundle; ``always+as-captured``, from the whole-constellation cheater)
+    read the markers on fewer validation captures (2 and 5 of 10 against 6, bench/RESULTS.md).
 (speed) Seconds per audited frame for the default targets (score, t_u0, t_v0, t_z0) at 32 steps
     (no refinement): everything a frame costs (reading it and its markers, the simulator's
     marker-free render and object mask, the matched detection, the counterfactual with its 32
