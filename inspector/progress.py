@@ -76,6 +76,11 @@ class Progress:
             )
 
     @property
+    def enabled(self) -> bool:
+        """Whether anything is shown (False: ``--no-progress``)."""
+        return self._enabled
+
+    @property
     def plain(self) -> bool:
         """Whether this writes plain lines (enabled, the stream is not a terminal)."""
         return self._enabled and self._bar is None

@@ -39,11 +39,11 @@ def ray_label_runner(
     def run(
         jobs: Sequence[FolderJob], on_result: Callable[[FolderJob, dict[str, Any]], None]
     ) -> None:
-        counter = progress_actor(ray)
+        counter = progress_actor(ray, bar)
         driver = None
         if bar is not None:
             bar.set_total(sum(j.frames for j in jobs))
-            driver = DriverBar(ray, counter, bar)
+            driver = DriverBar(ray, counter, bar) if counter is not None else None
         refs = [task.remote(job, handeye_method, counter) for job in jobs]
         wait_all(
             ray,
@@ -51,6 +51,7 @@ def ray_label_runner(
             on_result=lambda k, res: on_result(jobs[k], res),
             poll=driver.poll if driver else None,
         )
-        ray.kill(counter)
+        if counter is not None:
+            ray.kill(counter)
 
     return run

@@ -3,9 +3,10 @@
 Workers report how far *their* piece of work is (``report(key, done)``: the frames written of
 one file, say) to one small actor; the driver polls the sum and moves its
 :class:`inspector.progress.Progress` (tqdm's bar on a terminal, periodic plain lines in a log,
-as the local commands show). Reports
-set a piece's count rather than add to it, so a task that Ray re-runs after its worker died
-starts its piece again from zero instead of counting its frames twice.
+as the local commands show). Without a display (``--no-progress``) there is no actor and
+workers report nothing: one process fewer to start. Reports set a piece's count rather than
+add to it, so a task that Ray re-runs after its worker died starts its piece again from zero
+instead of counting its frames twice.
 """
 
 from __future__ import annotations
@@ -34,8 +35,11 @@ class _Counts:
         return sum(self.done.values())
 
 
-def progress_actor(ray: ModuleType) -> Any:
-    """A new counting actor (0 CPUs: it only adds numbers); restarted if its process dies."""
+def progress_actor(ray: ModuleType, bar: Progress | None) -> Any:
+    """A new counting actor (0 CPUs: it only adds numbers; restarted if its process dies), or
+    None where ``bar`` shows nothing (None, or ``--no-progress``): nobody would read it."""
+    if bar is None or not bar.enabled:
+        return None
     return ray.remote(num_cpus=0, max_restarts=-1)(_Counts).remote()
 
 
@@ -47,10 +51,12 @@ class Reporter(Protocol):
 
 def reporter(actor: Any, key: str) -> Reporter:
     """In a worker: ``report(done)`` for piece ``key``, sent at most every ``REPORT_EVERY_S``
-    (call ``report(done, final=True)`` at its end)."""
+    (call ``report(done, final=True)`` at its end); nothing is sent where ``actor`` is None."""
     last = [0.0]
 
     def report(done: int, final: bool = False) -> None:
+        if actor is None:
+            return
         now = time.monotonic()
         if final or now - last[0] >= REPORT_EVERY_S:
             last[0] = now

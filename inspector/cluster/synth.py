@@ -38,11 +38,11 @@ def ray_runner(ray: ModuleType, *, bar: Progress | None = None) -> Runner:
     task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_job_task)
 
     def run(folder: Path, todo: Sequence[Job], on_result: Callable[[dict[str, Any]], None]) -> None:
-        counter = progress_actor(ray)
+        counter = progress_actor(ray, bar)
         driver = None
         if bar is not None:
             bar.set_total(sum(j.config.frames for j in todo))
-            driver = DriverBar(ray, counter, bar)
+            driver = DriverBar(ray, counter, bar) if counter is not None else None
         refs = [task.remote(str(folder), job, counter) for job in todo]
         wait_all(
             ray,
@@ -50,6 +50,7 @@ def ray_runner(ray: ModuleType, *, bar: Progress | None = None) -> Runner:
             on_result=lambda _k, res: on_result(res),
             poll=driver.poll if driver else None,
         )
-        ray.kill(counter)
+        if counter is not None:
+            ray.kill(counter)
 
     return run

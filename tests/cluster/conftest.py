@@ -7,6 +7,7 @@ process's running instance and leaves it running) instead of starting one each.
 
 from __future__ import annotations
 
+import os
 import sqlite3
 from collections.abc import Iterator
 from pathlib import Path
@@ -78,6 +79,40 @@ def predictions(labelled: list[Path], ckpt: Path) -> list[Path]:
         assert main(argv) == 0
         out.append(p)
     return out
+
+
+def _children(pid: int) -> list[int]:
+    """Child pids of ``pid`` (Linux's per-thread ``children`` lists), [] once it is gone."""
+    out: list[int] = []
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            try:
+                with open(f"/proc/{pid}/task/{tid}/children") as fh:
+                    out.extend(int(c) for c in fh.read().split())
+            except OSError:
+                continue
+    except OSError:
+        pass
+    return out
+
+
+def _title(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def ray_worker_pids(marker: str) -> list[int]:
+    """Pids of this process's Ray workers whose title (``ray::ScoreActor.predict``...) holds
+    ``marker``: the children of the raylet this process started, read from ``/proc``.
+
+    psutil's ``children()`` reads every process of the machine each call (4 ms with ~90
+    processes); the kill tests poll at 50 Hz, which made them a fifth of a core's load.
+    """
+    raylets = [c for c in _children(os.getpid()) if "raylet/raylet" in _title(c)]
+    return [w for r in raylets for w in _children(r) if marker in _title(w)]
 
 
 #: Frames of each of the ``labelled`` recordings.

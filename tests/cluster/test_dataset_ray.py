@@ -10,12 +10,13 @@ import signal
 import threading
 from pathlib import Path
 
-import psutil
 import pytest
 from mcap.reader import make_reader
 
 from inspector.cli import main
 from inspector.recording import SequenceReader
+
+from .conftest import ray_worker_pids
 
 pytestmark = pytest.mark.slow
 
@@ -59,17 +60,6 @@ def _messages(path: Path) -> list[tuple[str, int, bytes]]:
         return [(c.topic, m.log_time, m.data) for _s, c, m in make_reader(fh).iter_messages()]
 
 
-def _worker_pids(marker: str) -> list[int]:
-    pids = []
-    for p in psutil.Process(os.getpid()).children(recursive=True):
-        try:
-            if any(marker in part for part in p.cmdline()):
-                pids.append(p.pid)
-        except psutil.Error:
-            continue
-    return pids
-
-
 class TaskKiller(threading.Thread):
     """SIGKILLs the first worker seen running a task named ``marker`` (Ray's process title)."""
 
@@ -80,7 +70,7 @@ class TaskKiller(threading.Thread):
 
     def run(self) -> None:
         while not self.stop.wait(0.02):
-            pids = _worker_pids(self.marker)
+            pids = ray_worker_pids(self.marker)
             if pids:
                 os.kill(pids[0], signal.SIGKILL)
                 self.killed = pids[0]
@@ -109,9 +99,12 @@ def test_label_folder_on_ray_equals_the_local_command(
 ) -> None:
     local, remote = tmp_path / "local", tmp_path / "ray"
     assert main(["label", str(local_dataset), "-o", str(local), "--no-progress"]) == 0
-    assert main(["label", str(local_dataset), "-o", str(remote), "--ray", "--no-progress"]) == 0
-    out = capsys.readouterr().out
-    assert "2 captures labelled, 0 already complete" in out
+    capsys.readouterr()
+    assert main(["label", str(local_dataset), "-o", str(remote), "--ray"]) == 0
+    captured = capsys.readouterr()
+    assert "2 captures labelled, 0 already complete" in captured.out
+    # The workers' progress, summed by the counting actor (stderr is no terminal: lines).
+    assert "label: 16/16 frames (100 %) in " in captured.err and "\r" not in captured.err
     names = sorted(p.name for p in local.glob("*.mcap"))
     assert names == ["u01_pointing_v1.mcap", "u02_pointing_v1.mcap"]
     assert sorted(p.name for p in remote.glob("*.mcap")) == names

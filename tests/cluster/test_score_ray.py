@@ -18,7 +18,7 @@ import pytest
 
 from inspector.cli import main
 
-from .conftest import FRAMES, review_tables
+from .conftest import FRAMES, ray_worker_pids, review_tables
 
 pytestmark = pytest.mark.slow
 
@@ -26,17 +26,6 @@ pytestmark = pytest.mark.slow
 def _score(db: Path, recordings: list[Path], ckpt: Path, *extra: str, batch: int = 4) -> int:
     argv = ["score", *map(str, recordings), "--ckpt", str(ckpt), "--db", str(db)]
     return main([*argv, "--batch-size", str(batch), "--threads", "1", *extra])
-
-
-def _score_actor_pids() -> list[int]:
-    pids = []
-    for p in psutil.Process(os.getpid()).children(recursive=True):
-        try:
-            if any("ScoreActor" in part for part in p.cmdline()):
-                pids.append(p.pid)
-        except psutil.Error:
-            continue
-    return pids
 
 
 def _scored(db: Path) -> int:
@@ -62,7 +51,7 @@ class ActorKiller(threading.Thread):
         while not self.stop.wait(0.02):
             n = _scored(self.db)
             if n:
-                pids = _score_actor_pids()
+                pids = ray_worker_pids("ScoreActor")
                 if pids:
                     os.kill(pids[0], signal.SIGKILL)
                     self.killed, self.scored_at_kill = pids[0], n
