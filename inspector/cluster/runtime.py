@@ -1,12 +1,13 @@
 """Joining or starting a Ray instance for one command, and mapping tasks over it.
 
 ``--ray`` with no address starts a local instance for the command (``num_cpus`` from the
-machine, no dashboard, workers' logs not copied to the terminal) and shuts it down in a
-``finally``; ``--ray auto`` joins the cluster this machine is part of (``ray start``), ``--ray
-ray://HOST:PORT`` one through the Ray Client, ``--ray HOST:PORT`` one by its head node's GCS
-address. When the process already runs Ray (a test's module-scoped instance, a notebook), that
-instance is used and left running. Nothing here changes process state beyond what Ray's own
-``init`` does, and ``shutdown`` undoes that for an instance this module started.
+machine, no dashboard, workers' logs not copied to the terminal, workers at the command's own
+priority) and shuts it down in a ``finally``; ``--ray auto`` joins the cluster this machine
+is part of (``ray start``), ``--ray ray://HOST:PORT`` one through the Ray Client, ``--ray
+HOST:PORT`` one by its head node's GCS address. When the process already runs Ray (a test's
+package-scoped instance, a notebook), that instance is used and left running. Nothing here
+changes process state beyond what Ray's own ``init`` does, and ``shutdown`` undoes that for an
+instance this module started.
 
 Ray is an optional extra (``pip install -e ".[cluster]"``): importing this module does not
 import Ray; :func:`require_ray` does, with a one-line error when it is missing.
@@ -37,6 +38,13 @@ LOCAL = "local"
 CONNECT_TIMEOUT_S = 5.0
 #: Tasks re-run after their worker died (Ray's ``max_retries``); actors restarted as often.
 MAX_RETRIES = 3
+#: Ray's own settings of a local instance. Ray runs its workers 15 nice levels below the
+#: driver (``worker_niceness``) to keep its system processes responsive; for an instance that
+#: exists to run this command's work that made ``--ray`` lose the CPU to any other job (two busy
+#: loops at the default priority left each worker under 2 % of a core; the single-process
+#: command kept its share). Workers run at the command's priority instead (``nice`` the command
+#: to lower both).
+LOCAL_SYSTEM_CONFIG: dict[str, Any] = {"worker_niceness": 0}
 _HOST_PORT = re.compile(r"^(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(?P<port>\d{1,5})$")
 
 
@@ -145,7 +153,11 @@ def ray_session(address: str | None, *, num_cpus: int | None = None) -> Iterator
         return
     kwargs: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING}
     if where.kind == LOCAL:
-        kwargs.update(num_cpus=num_cpus or local_cpus(), include_dashboard=False)
+        kwargs.update(
+            num_cpus=num_cpus or local_cpus(),
+            include_dashboard=False,
+            _system_config=dict(LOCAL_SYSTEM_CONFIG),
+        )
     else:
         kwargs["address"] = where.text
     with _process_state_kept():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import sqlite3
+import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
@@ -24,17 +25,32 @@ IDLE_WORKERS = 6
 
 @pytest.fixture(scope="package")
 def ray_instance() -> Iterator[ModuleType]:
+    """Ray's settings are a command's local instance's (``runtime.LOCAL_SYSTEM_CONFIG``: workers
+    at this process's priority, not 15 nice levels below it, where two busy loops left them
+    almost no CPU) and more idle task workers kept."""
     ray = pytest.importorskip("ray")
+    from inspector.cluster.runtime import LOCAL_SYSTEM_CONFIG
+
     ray.init(
         num_cpus=2,
         include_dashboard=False,
         log_to_driver=False,
-        _system_config={"num_workers_soft_limit": IDLE_WORKERS},
+        _system_config={**LOCAL_SYSTEM_CONFIG, "num_workers_soft_limit": IDLE_WORKERS},
     )
+    # Ray's own processes (raylet, GCS, agents): ``shutdown`` waits a second for each after
+    # SIGKILL; on a loaded machine one outlives that and its unwaited ``Popen`` warns
+    # ("subprocess N is still running", an error under filterwarnings) when collected later.
+    node = ray._private.worker._global_node
+    procs = [i.process for infos in node.all_processes.values() for i in infos]
     try:
         yield ray
     finally:
         ray.shutdown()
+        for proc in procs:
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:  # pragma: no cover - a process stuck in D state
+                pass
 
 
 @pytest.fixture(scope="package")
