@@ -1,17 +1,30 @@
 """Benchmark of ``inspector score --ray`` (issue 20) and the 547k-frame extrapolation.
 
-(a) Scoring throughput on a local Ray instance (``ray.init(num_cpus=2)``, started once: a
-    cluster is started once too; its start time is printed apart) with 2 inference workers
-    against 1 (target >= 1.7 on 2 cores), and Ray with 1 worker against the single-process
-    command (``score_recording`` as ``inspector score --threads 1`` runs it; target >= 0.85).
-    Every worker and the single-process command run torch on 1 thread. The three modes run
-    interleaved, in a rotated order, ``--repeat`` times, each on a fresh review database over
-    the same recordings; each mode's figure is its median. Wall time covers the whole call
-    (actors started and the checkpoint loaded, decoding, inference, commits, rules, queue);
-    "steady" is the rate after the first batch is committed (actor start-up left out).
+What "N workers" means here. A worker is one CPU slot of the Ray instance: one inference actor
+(half a CPU, torch on 1 thread) with its decoding actor (the other half), which is what
+``score --ray --workers N`` starts. A scaling figure for N workers runs them on N CPUs and no
+more, as on a node whose CPU slots are all busy: the local instance is sized ``num_cpus=N``
+and this process is pinned (``os.sched_setaffinity``, every thread, before ``ray.init``) to N
+cores, so the raylet and every worker it starts share those N cores, decoding and inference
+alike. Without the pin, "1 worker" on a 2-core machine uses both cores (its decoding overlaps
+inference on the second one) and the ratio measures that overlap as much as scaling.
+
+(a) Scoring throughput on a local Ray instance (started per group, its start time printed
+    apart), two groups per round:
+    - pinned to 1 core (``num_cpus=1``): the single-process command (``score_recording`` as
+      ``inspector score --threads 1`` runs it) and Ray with 1 worker;
+    - all cores (``num_cpus`` = the cores, unpinned; 2 here): the single-process command, Ray
+      with 1 worker and with 2 workers (the unpinned figures of session 3 and 4).
+    Figures: 2 workers on 2 cores against 1 worker on 1 core (target >= 1.7 on 2 cores);
+    Ray with 1 worker against the single-process command on the same core (target >= 0.85);
+    the unpinned ratios beside them. The groups alternate, their modes run in a rotated
+    order, ``--repeat`` rounds, each run on a fresh review database over the same recordings;
+    each mode's figure is its median. Wall time covers the whole call (actors started and the
+    checkpoint loaded, decoding, inference, commits, rules, queue); "steady" is the rate after
+    the first batch is committed (actor start-up left out).
 (b) The extrapolation: time to simulate, label and score 547k stereo frames on N 16-core nodes
     from per-core rates: scoring's from (a) (the single-process command's frames per
-    CPU-second times Ray's measured steady 1-worker overhead), simulation's and
+    CPU-second times Ray's measured steady 1-worker overhead on one core), simulation's and
     labelling's given with ``--synth-fps`` / ``--label-fps`` (``bench/synth.py`` measures them,
     frames per second per core, end to end).
 
@@ -45,6 +58,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from review import checkpoint, write_recording  # noqa: E402  (bench/review.py)
 
+from inspector.cluster.runtime import LOCAL_SYSTEM_CONFIG  # noqa: E402
 from inspector.review.predictor import CheckpointPredictor  # noqa: E402
 from inspector.review.scoring import score_recording  # noqa: E402
 from inspector.review.sources import RecordingSource  # noqa: E402
@@ -135,6 +149,66 @@ def extrapolate(score_fps: float, synth_fps: float | None, label_fps: float | No
         print(f"  {n:3d} {cores:6d}  {sl_h:12.2f}  ({waves:4d})  {sc_h:9.2f}  {sl_h + sc_h:8.2f}")
 
 
+def pin(cores: set[int]) -> None:
+    """Every thread of this process (and so every process it starts from now on) on ``cores``."""
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), cores)
+        except OSError:  # a thread that ended meanwhile
+            pass
+
+
+#: Measured modes: (name, label, cores of its group, Ray workers or 0 for the single process).
+MODES = (
+    ("local@1", "single process, 1 core", 1, 0),
+    ("ray1@1", "Ray, 1 worker, 1 core", 1, 1),
+    ("local", "single process, unpinned", 0, 0),
+    ("ray1", "Ray, 1 worker, unpinned", 0, 1),
+    ("ray2", "Ray, 2 workers, unpinned", 0, 2),
+)
+
+
+def run_group(ray, cores: int, tmp: Path, recs: list[Path], ckpt: Path, args, r: int, got, loads):
+    """One group of a round: a Ray instance of ``cores`` CPUs (0: all, unpinned), its modes in
+    a rotated order."""
+    everything = os.sched_getaffinity(0)
+    mask = set(sorted(everything)[:cores]) if cores else everything
+    pin(mask)
+    n_cpus = len(mask)
+    try:
+        t = time.perf_counter()
+        ray.init(
+            num_cpus=n_cpus,
+            include_dashboard=False,
+            log_to_driver=False,
+            _system_config=dict(LOCAL_SYSTEM_CONFIG),  # as `--ray` starts one
+        )
+        print(
+            f"  round {r + 1}: Ray instance of {n_cpus} CPUs on cores {sorted(mask)} started in "
+            f"{time.perf_counter() - t:.1f} s (not counted)"
+        )
+        try:
+            # The instance's first call starts its worker pool: not counted.
+            run_ray(ray, tmp / f"warm-{uuid.uuid4().hex[:6]}.sqlite", recs[:1], ckpt, 16, 1)
+            modes = [m for m in MODES if m[2] == cores]
+            k = r % len(modes)
+            for name, _label, _cores, workers in modes[k:] + modes[:k]:
+                db = tmp / f"{name}-{r}-{uuid.uuid4().hex[:6]}.sqlite"
+                if workers == 0:
+                    got[name].append(run_local(db, recs, ckpt, args.batch_size))
+                else:
+                    got[name].append(run_ray(ray, db, recs, ckpt, args.batch_size, workers))
+                loads.append(os.getloadavg()[0])
+                print(
+                    f"  round {r + 1} {name:8s}: {got[name][-1][0]:6.2f} frames/s wall, "
+                    f"{got[name][-1][1]:6.2f} steady"
+                )
+        finally:
+            ray.shutdown()
+    finally:
+        pin(everything)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--recordings", type=int, default=4)
@@ -147,11 +221,16 @@ def main() -> None:
     args = ap.parse_args()
     import ray
 
+    cores = len(os.sched_getaffinity(0))
     print(
-        f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}, Ray {ray.__version__}; load average "
+        f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores ({cores} "
+        f"usable), Python {platform.python_version()}, Ray {ray.__version__}; load average "
         f"{os.getloadavg()[0]:.1f} at the start"
     )
+    if cores < 2:
+        sys.exit("bench/cluster.py needs 2 usable cores (the 2-worker figure)")
+    got: dict[str, list[tuple[float, float, float]]] = {m[0]: [] for m in MODES}
+    loads: list[float] = []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         ckpt, how = checkpoint(tmp, args.ckpt)
@@ -162,28 +241,10 @@ def main() -> None:
             recs.append(p)
         frames = args.recordings * args.frames
         print(f"{args.recordings} recordings x {args.frames} frames 640x480 PNG, model {how}")
-        t = time.perf_counter()
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-        print(f"local Ray instance started in {time.perf_counter() - t:.1f} s (not counted)")
-        try:
-            run_ray(ray, tmp / "warm.sqlite", recs[:1], ckpt, args.batch_size, 2)  # worker pool
-            modes = ["local", "ray1", "ray2"]
-            got: dict[str, list[tuple[float, float, float]]] = {m: [] for m in modes}
-            loads = []
-            for r in range(args.repeat):
-                for m in modes[r % 3 :] + modes[: r % 3]:
-                    db = tmp / f"{m}-{r}-{uuid.uuid4().hex[:6]}.sqlite"
-                    if m == "local":
-                        got[m].append(run_local(db, recs, ckpt, args.batch_size))
-                    else:
-                        got[m].append(run_ray(ray, db, recs, ckpt, args.batch_size, int(m[-1])))
-                    loads.append(os.getloadavg()[0])
-                    print(
-                        f"  round {r + 1} {m:5s}: {got[m][-1][0]:6.2f} frames/s wall, "
-                        f"{got[m][-1][1]:6.2f} steady"
-                    )
-        finally:
-            ray.shutdown()
+        for r in range(args.repeat):
+            groups = (1, 0) if r % 2 == 0 else (0, 1)
+            for g in groups:
+                run_group(ray, g, tmp, recs, ckpt, args, r, got, loads)
     med = {
         m: (statistics.median(v[0] for v in got[m]), statistics.median(v[1] for v in got[m]))
         for m in got
@@ -192,25 +253,25 @@ def main() -> None:
         f"\n(a) scoring {frames} frames, median of {args.repeat} interleaved rounds "
         f"(load average {min(loads):.1f}-{max(loads):.1f} during the rounds):"
     )
-    for m, label in (
-        ("local", "single process"),
-        ("ray1", "Ray, 1 worker"),
-        ("ray2", "Ray, 2 workers"),
-    ):
-        print(f"    {label:15s} {med[m][0]:6.2f} frames/s wall  {med[m][1]:6.2f} steady")
+    for name, label, _c, _w in MODES:
+        print(f"    {label:26s} {med[name][0]:6.2f} frames/s wall  {med[name][1]:6.2f} steady")
+
+    def ratio(a: str, b: str) -> str:
+        return f"{med[a][0] / med[b][0]:.2f} wall, {med[a][1] / med[b][1]:.2f} steady"
+
+    print("  a worker = one CPU slot (the instance sized num_cpus=N, the bench pinned to N cores):")
+    print(f"    2 workers (2 cores) / 1 worker (1 core): {ratio('ray2', 'ray1@1')} (target >= 1.7)")
+    one = ratio("ray1@1", "local@1")
+    print(f"    Ray 1 worker / single process, 1 core:   {one} (target >= 0.85)")
+    print("  unpinned (1 worker's decoding overlaps its inference on the second core):")
+    print(f"    2 workers / 1 worker:                    {ratio('ray2', 'ray1')}")
+    print(f"    Ray 1 worker / single process:           {ratio('ray1', 'local')}")
+    print(f"    Ray 2 workers / single process:          {ratio('ray2', 'local')}")
+    cpu_fps = statistics.median(v[2] for v in got["local@1"])
+    overhead = min(1.0, med["ray1@1"][1] / med["local@1"][1])
     print(
-        f"    2 workers / 1 worker: {med['ray2'][0] / med['ray1'][0]:.2f} wall, "
-        f"{med['ray2'][1] / med['ray1'][1]:.2f} steady (target >= 1.7)"
-    )
-    print(
-        f"    Ray 1 worker / single process: {med['ray1'][0] / med['local'][0]:.2f} wall, "
-        f"{med['ray1'][1] / med['local'][1]:.2f} steady (target >= 0.85)"
-    )
-    cpu_fps = statistics.median(v[2] for v in got["local"])
-    overhead = min(1.0, med["ray1"][1] / med["local"][1])
-    print(
-        f"    per core (CPU time of the single-process runs): {cpu_fps:.2f} frames/s; with "
-        f"Ray's measured steady overhead ({overhead:.2f}): {cpu_fps * overhead:.2f}"
+        f"    per core (CPU time of the single-process runs on 1 core): {cpu_fps:.2f} frames/s; "
+        f"with Ray's measured steady overhead on 1 core ({overhead:.2f}): {cpu_fps * overhead:.2f}"
     )
     extrapolate(cpu_fps * overhead, args.synth_fps, args.label_fps)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
@@ -93,3 +94,11 @@ def test_ray_failures_become_one_line_errors() -> None:
     with pytest.raises(ClusterError, match=r"failed again after 3 retries \(RayActorError"):
         with ray_errors(ray):
             raise ray.exceptions.RayActorError()
+
+
+def test_workers_run_at_the_commands_priority(ray_instance) -> None:
+    # The package's instance has a local instance's settings (runtime.LOCAL_SYSTEM_CONFIG):
+    # Ray's default would run this task 15 nice levels below the driver (nice 19 at most).
+    # (A lambda: cloudpickle sends it by value; the workers cannot import this test module.)
+    task = ray_instance.remote(num_cpus=1)(lambda: os.nice(0))
+    assert ray_instance.get(task.remote()) == os.nice(0)
