@@ -20,8 +20,9 @@ inference on the second one) and the ratio measures that overlap as much as scal
     the unpinned ratios beside them. The groups alternate, their modes run in a rotated
     order, ``--repeat`` rounds, each run on a fresh review database over the same recordings;
     each mode's figure is its median. Wall time covers the whole call (actors started and the
-    checkpoint loaded, decoding, inference, commits, rules, queue); "steady" is the rate after
-    the first batch is committed (actor start-up left out).
+    checkpoint loaded, decoding, inference, commits, rules, queue); "steady" is the rate over
+    the middle half of the frames (``Clock``: actor start-up and the pipeline's fill and drain
+    left out).
 (b) The extrapolation: time to simulate, label and score 547k stereo frames on N 16-core nodes
     from per-core rates: scoring's from (a) (the single-process command's frames per
     CPU-second times Ray's measured steady 1-worker overhead on one core), simulation's and
@@ -70,24 +71,31 @@ NODE_CORES = 16
 
 
 class Clock:
-    """Wall time of one run and of its part after the first committed batch."""
+    """Wall time of one run and its steady rate: frames per second over the middle half of the
+    frames, from the commit that passes 25 % of them to the one that passes 75 %.
+
+    The middle half, not "everything after the first commit": Ray's decoding actor decodes
+    chunks ahead while the inference actor is still importing torch, and a chunk's batches are
+    committed together, so the frames committed right after the first one were prepared during
+    start-up and made that rate up to a third too high (a 1-worker run on 1 core looked faster
+    than the single process on the same core). Between 25 % and 75 % the pipeline is full at
+    both ends.
+    """
 
     def __init__(self) -> None:
         self.t0 = time.perf_counter()
-        self.first: tuple[float, int] | None = None
-        self.last = (self.t0, 0)
+        self.ticks: list[tuple[float, int]] = []
 
     def tick(self, done: int) -> None:
-        now = time.perf_counter()
-        if self.first is None:
-            self.first = (now, done)
-        self.last = (now, done)
+        self.ticks.append((time.perf_counter(), done))
 
     def rates(self, frames: int) -> tuple[float, float]:
         wall = time.perf_counter() - self.t0
         steady = math.nan
-        if self.first is not None and self.last[0] > self.first[0]:
-            steady = (self.last[1] - self.first[1]) / (self.last[0] - self.first[0])
+        lo = next((t for t in self.ticks if t[1] >= 0.25 * frames), None)
+        hi = next((t for t in self.ticks if t[1] >= 0.75 * frames), None)
+        if lo is not None and hi is not None and hi[0] > lo[0]:
+            steady = (hi[1] - lo[1]) / (hi[0] - lo[0])
         return frames / wall, steady
 
 
