@@ -7,7 +7,9 @@ process's running instance and leaves it running) instead of starting one each.
 
 from __future__ import annotations
 
+import os
 import sqlite3
+import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
@@ -23,17 +25,32 @@ IDLE_WORKERS = 6
 
 @pytest.fixture(scope="package")
 def ray_instance() -> Iterator[ModuleType]:
+    """Ray's settings are a command's local instance's (``runtime.LOCAL_SYSTEM_CONFIG``: workers
+    at this process's priority, not 15 nice levels below it, where two busy loops left them
+    almost no CPU) and more idle task workers kept."""
     ray = pytest.importorskip("ray")
+    from inspector.cluster.runtime import LOCAL_SYSTEM_CONFIG
+
     ray.init(
         num_cpus=2,
         include_dashboard=False,
         log_to_driver=False,
-        _system_config={"num_workers_soft_limit": IDLE_WORKERS},
+        _system_config={**LOCAL_SYSTEM_CONFIG, "num_workers_soft_limit": IDLE_WORKERS},
     )
+    # Ray's own processes (raylet, GCS, agents): ``shutdown`` waits a second for each after
+    # SIGKILL; on a loaded machine one outlives that and its unwaited ``Popen`` warns
+    # ("subprocess N is still running", an error under filterwarnings) when collected later.
+    node = ray._private.worker._global_node
+    procs = [i.process for infos in node.all_processes.values() for i in infos]
     try:
         yield ray
     finally:
         ray.shutdown()
+        for proc in procs:
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:  # pragma: no cover - a process stuck in D state
+                pass
 
 
 @pytest.fixture(scope="package")
@@ -78,6 +95,40 @@ def predictions(labelled: list[Path], ckpt: Path) -> list[Path]:
         assert main(argv) == 0
         out.append(p)
     return out
+
+
+def _children(pid: int) -> list[int]:
+    """Child pids of ``pid`` (Linux's per-thread ``children`` lists), [] once it is gone."""
+    out: list[int] = []
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            try:
+                with open(f"/proc/{pid}/task/{tid}/children") as fh:
+                    out.extend(int(c) for c in fh.read().split())
+            except OSError:
+                continue
+    except OSError:
+        pass
+    return out
+
+
+def _title(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def ray_worker_pids(marker: str) -> list[int]:
+    """Pids of this process's Ray workers whose title (``ray::ScoreActor.predict``...) holds
+    ``marker``: the children of the raylet this process started, read from ``/proc``.
+
+    psutil's ``children()`` reads every process of the machine each call (4 ms with ~90
+    processes); the kill tests poll at 50 Hz, which made them a fifth of a core's load.
+    """
+    raylets = [c for c in _children(os.getpid()) if "raylet/raylet" in _title(c)]
+    return [w for r in raylets for w in _children(r) if marker in _title(w)]
 
 
 #: Frames of each of the ``labelled`` recordings.
