@@ -9,6 +9,7 @@ for the line that gives its URL, and stops the process at teardown whatever the 
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -20,6 +21,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+
+#: Every ``inspector`` child of a test runs torch (OpenMP) on one thread unless the test says
+#: otherwise, as this process does (tests/model/conftest.py): on a loaded two-core machine two
+#: OpenMP threads spin-wait for each other, which multiplied the CPU a command took.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
