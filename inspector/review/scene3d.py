@@ -5,10 +5,11 @@ the labelled tip (green dot) with the hand cube and the labelled tip trajectory 
 neighbouring frames, the predicted tip (orange diamond) with the predicted cube and the error
 vector (red) between the two tips. Nodes that have nothing to show for a frame are hidden, not
 removed; the camera is aimed at the labelled tip once per item (the reviewer may orbit while
-stepping through frames). viser calls ``on_client_connect`` only after the browser's first camera
-message, so a tab's camera can be set from the moment its scene is built (waiting for a later
-camera message raced with the browser: under load its reply to ``set_up_direction`` arrived
-before the tab listened, no other came, and the 3D view stayed unaimed).
+stepping through frames). The aim is sent at once (viser calls ``on_client_connect`` only after
+the browser's first camera message, so the camera can be set from the moment the scene is built;
+waiting for a later camera message raced with the browser, whose reply could come before the tab
+listened) and again on each camera report until the browser reports it (a page still setting up
+its own view could override it), at most ``_MAX_REAIMS`` times per item.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from .render import PRED, cube_segments
 AIM_OFFSET = np.array([0.25, -0.2, -0.35])
 _EMPTY_SEGMENTS = np.zeros((1, 2, 3), np.float32)
 _ORIGIN = np.zeros((1, 3), np.float32)
+_MAX_REAIMS = 5
 
 
 class ReviewScene:
@@ -74,6 +76,8 @@ class ReviewScene:
             "/error", _EMPTY_SEGMENTS, ERROR_COLOR, thickness=0.003, visible=False
         )
         self._aimed_item: int | None = None
+        self._aim: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._reaims = 0
 
     def hide(self) -> None:
         """Nothing to show (empty queue, no label): every node hidden."""
@@ -134,6 +138,25 @@ class ReviewScene:
         self.error.visible = ok
         if self._aimed_item != item_id:
             self._aimed_item = item_id
-            # viser moves look_at along with position, so position goes first.
-            self._client.camera.position = gt + AIM_OFFSET
-            self._client.camera.look_at = gt
+            self._aim, self._reaims = (gt + AIM_OFFSET, gt), 0
+            self._apply_aim()
+
+    def camera_reported(self) -> None:
+        """The browser reported its camera: the aim is done once it shows, else sent again."""
+        if self._aim is None:
+            return
+        if np.allclose(self._client.camera.look_at, self._aim[1], atol=1e-4) or (
+            self._reaims >= _MAX_REAIMS
+        ):
+            self._aim = None
+            return
+        self._reaims += 1
+        self._apply_aim()
+
+    def _apply_aim(self) -> None:
+        if self._aim is None:
+            return
+        position, look_at = self._aim
+        # viser moves look_at along with position, so position goes first.
+        self._client.camera.position = position
+        self._client.camera.look_at = look_at

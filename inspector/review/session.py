@@ -121,6 +121,7 @@ class TabSession:
         g.f_apply.on_click(on(self.apply_filters))
         g.frame.on_update(on(self.frame_changed))
         g.reviewer.on_update(on(self.reviewer_changed))
+        self.client.camera.on_update(lambda _cam: self.guarded(self.scene.camera_reported))
 
     def start(self) -> None:
         """Fill the filters and show the first item (or ask for a name)."""

@@ -76,6 +76,16 @@ def _scene_pixels(page, rgb: tuple[int, int, int], timeout_s: float = 60.0) -> i
     return count
 
 
+def _webgl(page) -> str:
+    """What the page's WebGL is (for a failure message): the renderer, or why there is none."""
+    return page.evaluate(
+        """() => { const gl = document.createElement('canvas').getContext('webgl2');
+        if (!gl) return 'no WebGL2 context';
+        const d = gl.getExtension('WEBGL_debug_renderer_info');
+        return d ? gl.getParameter(d.UNMASKED_RENDERER_WEBGL) : 'WebGL2'; }"""
+    )
+
+
 def new_page(browser, url: str):
     page = browser.new_page(viewport={"width": 1400, "height": 1000})
     page.goto(url)
@@ -111,8 +121,8 @@ def test_review_flow_decisions_are_stored(app: ReviewApp, db: Path, browser) -> 
     page.get_by_text("ground-truth orientation").wait_for(timeout=UI_TIMEOUT_MS)
     page.get_by_text(re.compile(r"prediction \(blob-detector\)")).wait_for(timeout=UI_TIMEOUT_MS)
     # the 3D view is aimed at the item: the GT (green) and predicted (orange) cubes are drawn
-    assert _scene_pixels(page, GT_STYLE.color) > 50
-    assert _scene_pixels(page, render.PRED) > 50
+    assert _scene_pixels(page, GT_STYLE.color) > 50, _webgl(page)
+    assert _scene_pixels(page, render.PRED) > 50, _webgl(page)
     # a double click judges one item, not that one and the next
     time.sleep(0.35)
     page.get_by_role("button", name="Invalid", exact=True).dblclick()
