@@ -15,7 +15,7 @@ from typing import Any
 from inspector.labelling.folder import FolderJob, FolderRunner, label_job
 from inspector.progress import Progress
 
-from .progress import DriverBar, progress_actor, reporter
+from .progress import counted, reporter
 from .runtime import MAX_RETRIES, wait_all
 
 
@@ -39,19 +39,8 @@ def ray_label_runner(
     def run(
         jobs: Sequence[FolderJob], on_result: Callable[[FolderJob, dict[str, Any]], None]
     ) -> None:
-        counter = progress_actor(ray, bar)
-        driver = None
-        if bar is not None:
-            bar.set_total(sum(j.frames for j in jobs))
-            driver = DriverBar(ray, counter, bar) if counter is not None else None
-        refs = [task.remote(job, handeye_method, counter) for job in jobs]
-        wait_all(
-            ray,
-            refs,
-            on_result=lambda k, res: on_result(jobs[k], res),
-            poll=driver.poll if driver else None,
-        )
-        if counter is not None:
-            ray.kill(counter)
+        with counted(ray, bar, sum(j.frames for j in jobs)) as (counter, poll):
+            refs = [task.remote(job, handeye_method, counter) for job in jobs]
+            wait_all(ray, refs, on_result=lambda k, res: on_result(jobs[k], res), poll=poll)
 
     return run

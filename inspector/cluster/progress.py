@@ -12,6 +12,8 @@ instead of counting its frames twice.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -89,3 +91,21 @@ class DriverBar:
             n = min(n, self.bar.total)
         if n != self.bar.n:
             self.bar.to(n)
+
+
+@contextmanager
+def counted(
+    ray: ModuleType, bar: Progress | None, total: int
+) -> Iterator[tuple[Any, Callable[[], None] | None]]:
+    """For one ``--ray`` job over ``total`` frames: ``bar``'s total set, then ``(counter, poll)``:
+    the counting actor for the workers' `reporter` (None without a display) and the driver's
+    poll for `wait_all` (None likewise); the actor is stopped on the way out."""
+    counter = progress_actor(ray, bar)
+    if bar is not None:
+        bar.set_total(total)
+    driver = DriverBar(ray, counter, bar) if counter is not None and bar is not None else None
+    try:
+        yield counter, (driver.poll if driver is not None else None)
+    finally:
+        if counter is not None:
+            ray.kill(counter)

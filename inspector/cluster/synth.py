@@ -18,7 +18,7 @@ from typing import Any
 from inspector.progress import Progress
 from inspector.synth.dataset import Job, Runner, run_job
 
-from .progress import DriverBar, progress_actor, reporter
+from .progress import counted, reporter
 from .runtime import MAX_RETRIES, wait_all
 
 
@@ -38,19 +38,8 @@ def ray_runner(ray: ModuleType, *, bar: Progress | None = None) -> Runner:
     task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_job_task)
 
     def run(folder: Path, todo: Sequence[Job], on_result: Callable[[dict[str, Any]], None]) -> None:
-        counter = progress_actor(ray, bar)
-        driver = None
-        if bar is not None:
-            bar.set_total(sum(j.config.frames for j in todo))
-            driver = DriverBar(ray, counter, bar) if counter is not None else None
-        refs = [task.remote(str(folder), job, counter) for job in todo]
-        wait_all(
-            ray,
-            refs,
-            on_result=lambda _k, res: on_result(res),
-            poll=driver.poll if driver else None,
-        )
-        if counter is not None:
-            ray.kill(counter)
+        with counted(ray, bar, sum(j.config.frames for j in todo)) as (counter, poll):
+            refs = [task.remote(str(folder), job, counter) for job in todo]
+            wait_all(ray, refs, on_result=lambda _k, res: on_result(res), poll=poll)
 
     return run

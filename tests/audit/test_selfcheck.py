@@ -65,8 +65,7 @@ def cheater() -> _Cheat:
 @pytest.fixture(scope="module")
 def bundled():
     """The bundled SSD-AF-Stereo3D's parts (loaded once for the module), model in eval mode."""
-    if not BUNDLED.is_file():
-        pytest.skip("no bundled checkpoint")
+    assert BUNDLED.is_file(), f"the bundled checkpoint is committed: {BUNDLED} is missing"
     from model.checkpoint import load_parts
 
     parts, _ = load_parts(BUNDLED)
